@@ -2,11 +2,12 @@
 `ScriptedSource` (the same shaping and rate limits as a person) and the WBC command.
 
 An expert is a list of phases. Each phase sets a world-frame EE target (converted to the command
-frame: w.r.t. the arm base, yaw-aligned and gravity-aligned), a gripper state and a base twist,
-and ends when the EE is there (or a timeout passes). Per-episode randomness (seeded): grasp
-offsets, approach heights, phase timing, and the source's smooth operator noise. Recoveries: a
-grasp that comes up empty, a plate that did not click or a door that did not open sends the
-expert back to the approach phase (a bounded number of times), as a person would retry.
+frame of `wbc.controller.command_frame`, the one the controllers map it back with), a gripper
+state and a base twist, and ends when the EE is there (or a timeout passes). Per-episode
+randomness (seeded): grasp offsets, approach heights, phase timing, and the source's smooth
+operator noise. Recoveries: a grasp that comes up empty, a plate that did not click or a door that
+did not open sends the expert back to the approach phase (a bounded number of times), as a person
+would retry.
 """
 
 from __future__ import annotations
@@ -22,6 +23,8 @@ from envs import robot
 from envs.scenes.base import Scene, SceneVariant, body_pos, held, joint_qpos
 from envs.scenes.button_press import TRAVEL
 from wbc.command import Command
+from wbc.controller import command_frame
+from wbc.task import CommandConfig
 from wbc.teleop.mapping import TeleopConfig
 from wbc.teleop.shaping import RateLimits
 from wbc.teleop.sources import OperatorNoise, ScriptedSource
@@ -70,6 +73,8 @@ class ExpertConfig:
       max_retries: recoveries per episode.
       offset_std: std [m] of the per-episode grasp/contact point offset.
       timing_jitter: relative jitter of phase min-times.
+      command: command-frame definition; must match the controller's (`DecoupledController`'s
+        `command_cfg`, or the WBC checkpoint's `task.command`).
     """
 
     noise: OperatorNoise = dataclasses.field(default_factory=OperatorNoise)
@@ -79,23 +84,24 @@ class ExpertConfig:
     max_retries: int = 2
     offset_std: float = 0.004
     timing_jitter: float = 0.2
-
-
-def arm_frame(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
-    """Arm-base origin (3,) and the yaw-aligned, gravity-aligned command frame Rz (3, 3)."""
-    ab = data.site_xpos[model.site(robot.ARM_BASE_SITE).id].copy()
-    R = data.xmat[model.body(robot.TRUNK_BODY).id].reshape(3, 3)
-    yaw = np.arctan2(R[1, 0], R[0, 0])
-    c, s = np.cos(yaw), np.sin(yaw)
-    return ab, np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    command: CommandConfig = dataclasses.field(default_factory=CommandConfig)
 
 
 def world_to_command(
-    model, data, pos: np.ndarray, rot: np.ndarray
+    model: mujoco.MjModel, data: mujoco.MjData, pos: np.ndarray, rot: np.ndarray, cfg: CommandConfig
 ) -> tuple[np.ndarray, np.ndarray]:
-    """World EE pose -> (EE position, EE quaternion) in the command frame."""
-    ab, Rz = arm_frame(model, data)
-    return Rz.T @ (np.asarray(pos) - ab), mat_to_quat(Rz.T @ rot)
+    """World EE pose -> EE pose in the command frame (`wbc.controller.command_frame`).
+
+    Args:
+      pos: (3,) world EE position.
+      rot: (3, 3) world EE rotation.
+      cfg: the command-frame definition (`frame_forward`, `frame_height`).
+
+    Returns:
+      (position (3,), quaternion (4,)) in the command frame of the robot's trunk.
+    """
+    origin, frame_rot = command_frame(data, model.body(robot.TRUNK_BODY).id, cfg)
+    return frame_rot.T @ (np.asarray(pos) - origin), mat_to_quat(frame_rot.T @ rot)
 
 
 def ee_pose(model, data) -> tuple[np.ndarray, np.ndarray]:
@@ -138,7 +144,7 @@ class ScriptedExpert:
         cmd = self.source.reset()
         # Start from where the arm is, so the first command does not jump.
         p, R = ee_pose(model, data)
-        pos, quat = world_to_command(model, data, p, R)
+        pos, quat = world_to_command(model, data, p, R, self.cfg.command)
         self.source._command = dataclasses.replace(
             cmd, ee_pos=pos.astype(np.float32), ee_quat=quat.astype(np.float32)
         )
@@ -158,7 +164,7 @@ class ScriptedExpert:
             ph = self.phases[self._i]
             if ph.target is not None:
                 pos, rot = ph.target(model, data)
-                cpos, cquat = world_to_command(model, data, pos, rot)
+                cpos, cquat = world_to_command(model, data, pos, rot, self.cfg.command)
                 self.source.set_target(ee_pos=cpos, ee_quat=cquat)
             if ph.gripper is not None:
                 self.source.set_target(gripper=ph.gripper)
