@@ -47,8 +47,12 @@ class Command:
     def from_array(cls, x: jax.Array) -> Command:
         """Inverse of `to_array`."""
         if x.shape[-1] != COMMAND_SIZE:
-            raise ValueError(f"command vector must have {COMMAND_SIZE} entries, got shape {x.shape}")
-        return cls(base_twist=x[..., 0:3], ee_pos=x[..., 3:6], ee_quat=x[..., 6:10], gripper=x[..., 10])
+            raise ValueError(
+                f"command vector must have {COMMAND_SIZE} entries, got shape {x.shape}"
+            )
+        return cls(
+            base_twist=x[..., 0:3], ee_pos=x[..., 3:6], ee_quat=x[..., 6:10], gripper=x[..., 10]
+        )
 
 
 @dataclasses.dataclass(frozen=True)

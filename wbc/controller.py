@@ -136,7 +136,8 @@ class WholeBodyPolicyController:
         self._robot_model = self.env.mj_model
         self._robot_data = mujoco.MjData(self._robot_model)
         self._frame = jax.jit(self.env.actor_frame)
-        self._targets = jax.jit(self.env.joint_targets_from_action)
+        self._targets = jax.jit(self.env.policy_joint_targets)
+        self._arm_ik = np.asarray(robot.DEFAULT_ARM_POS, np.float32)
         self._r: _SceneRobot | None = None
         self._history: np.ndarray | None = None
         self._last_action = np.zeros(self.env.action_size, np.float32)
@@ -145,6 +146,7 @@ class WholeBodyPolicyController:
         self._r = _SceneRobot(mj_model)
         self._history = None
         self._last_action = np.zeros(self.env.action_size, np.float32)
+        self._arm_ik = mj_data.qpos[self._r.idx.arm_qpos].astype(np.float32)
 
     def _robot_state(self, mj_data: mujoco.MjData):
         from mujoco import mjx
@@ -154,6 +156,7 @@ class WholeBodyPolicyController:
         d.qpos[:] = mj_data.qpos[r.robot_qpos]
         d.qvel[:] = mj_data.qvel[r.robot_qvel]
         mujoco.mj_kinematics(self._robot_model, d)
+        mujoco.mj_comPos(self._robot_model, d)  # subtree CoM + cdof: the arm IK's Jacobian
         return mjx.put_data(self._robot_model, d)
 
     def __call__(self, mj_data: mujoco.MjData, command: Command) -> np.ndarray:
@@ -161,16 +164,16 @@ class WholeBodyPolicyController:
         if r is None:
             raise RuntimeError("WholeBodyPolicyController.reset(model, data) must be called first")
         cmd = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), command)
-        frame = np.asarray(
-            self._frame(self._robot_state(mj_data), cmd, jnp.asarray(self._last_action))
-        )
+        state = self._robot_state(mj_data)
+        frame = np.asarray(self._frame(state, cmd, jnp.asarray(self._last_action)))
         if self._history is None:
             self._history = np.broadcast_to(frame, (self.env.cfg.obs_history, frame.size)).copy()
         else:
             self._history = np.concatenate([self._history[1:], frame[None]])
         action = np.asarray(self.policy(jnp.asarray(self._history.reshape(-1))))
         self._last_action = action
-        targets = np.asarray(self._targets(jnp.asarray(action)))
+        targets, arm_ik = self._targets(state, cmd, jnp.asarray(self._arm_ik), jnp.asarray(action))
+        targets, self._arm_ik = np.asarray(targets), np.asarray(arm_ik)
         ctrl = mj_data.ctrl.copy()
         ctrl[r.idx.leg_ctrl] = targets[:12]
         ctrl[r.idx.arm_ctrl] = targets[12:]

@@ -8,7 +8,12 @@ ground can only be reached by pitching/lowering the body -- the whole-body behav
 defines its goal around a point 0.3 m ahead at a fixed height above the terrain).
 
 Modes:
-  whole_body: the policy drives legs + arm (18 actions).
+  whole_body: the policy drives legs + arm (18 actions). With `arm_prior="ik"` (default) the six
+              arm actions are a residual on top of the same DLS IK the other modes use, so the
+              EE tracks reachable targets from the first iteration and RL spends its samples on
+              locomotion and on the body posture (pitch, height) that extends the reach;
+              `arm_prior="none"` is VBC's pure-RL arm (default pose + scale * action), which
+              needs billions of steps (VBC: 6.6 B) to track to a few cm.
   decoupled:  the policy drives the legs (12 actions); the arm tracks the EE target by DLS IK
               (the paper's baseline).
   arm_only:   no policy: legs hold the default stance, the arm tracks the target by DLS IK; the
@@ -36,6 +41,8 @@ from wbc.ik import dls_step
 
 Mode = Literal["whole_body", "decoupled", "arm_only"]
 MODES = ("whole_body", "decoupled", "arm_only")
+ArmPrior = Literal["ik", "none"]
+ARM_PRIORS = ("ik", "none")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -134,6 +141,8 @@ class TaskConfig:
     init_height: float = 0.48
     ik_damping: float = 0.05  # [VBC] lambda
     ik_gain: float = 0.3  # fraction of the DLS step applied per control step (integral action)
+    arm_prior: ArmPrior = "ik"  # whole_body arm: IK + residual ("ik") or pure RL ("none")
+    arm_residual_scale: float = 0.3  # [rad] per unit action of the whole_body arm residual
     reward: RewardScales = RewardScales()
     shape: RewardShape = RewardShape()
     command: CommandConfig = CommandConfig()
@@ -148,6 +157,14 @@ class TaskConfig:
         if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
             raise ValueError(
                 f"ctrl_dt={self.ctrl_dt} must be a positive multiple of sim_dt={self.sim_dt}"
+            )
+        if self.arm_prior not in ARM_PRIORS:
+            raise ValueError(
+                f"TaskConfig.arm_prior={self.arm_prior!r}; expected one of {ARM_PRIORS}"
+            )
+        if self.arm_residual_scale < 0:
+            raise ValueError(
+                f"TaskConfig.arm_residual_scale={self.arm_residual_scale} must be >= 0"
             )
         if self.obs_history < 1:
             raise ValueError(f"TaskConfig.obs_history={self.obs_history} must be >= 1")
@@ -214,6 +231,7 @@ class WBCInfo:
     twist_timer: jax.Array  # () [s] until the next twist resample
     last_action: jax.Array  # (action_size,)
     last_targets: jax.Array  # (18,) joint targets applied last step
+    arm_ik: jax.Array  # (6,) integral state of the arm IK (targets before any policy residual)
     feet_air_time: jax.Array  # (4,)
     last_contact: jax.Array  # (4,)
     history: jax.Array  # (obs_history, frame_size)
@@ -338,6 +356,7 @@ class WholeBodyEnv:
             twist_timer=jnp.asarray(cfg.command.twist_resample_seconds),
             last_action=jnp.zeros(self.action_size),
             last_targets=jnp.concatenate([self._default_leg, self._default_arm]),
+            arm_ik=qpos[self.idx.arm_qpos],
             feet_air_time=jnp.zeros(4),
             last_contact=jnp.ones(4),
             history=jnp.zeros((cfg.obs_history, self._frame_size)),
@@ -362,7 +381,7 @@ class WholeBodyEnv:
         action = jnp.clip(action, -10.0, 10.0)
         data = state.data
         kin0 = self._kinematics(model, data)
-        targets = self._joint_targets(model, data, kin0, info, action)
+        targets, arm_ik = self.joint_targets(model, data, kin0, info.command, info.arm_ik, action)
         gripper_target = robot.GRIPPER_OPEN * (1.0 - jnp.clip(info.command.gripper, 0.0, 1.0))
         ctrl = (
             data.ctrl.at[self._joint_ctrl]
@@ -410,6 +429,7 @@ class WholeBodyEnv:
             twist_timer=twist_timer,
             last_action=last_action,
             last_targets=targets,
+            arm_ik=arm_ik,
             feet_air_time=air_time * (1 - contact_filt),
             last_contact=contact,
             history=history,
@@ -442,25 +462,35 @@ class WholeBodyEnv:
         )
 
     # ----- pieces ---------------------------------------------------------------------------
-    def _joint_targets(self, model, data, kin: Kinematics, info: WBCInfo, action) -> jax.Array:
-        """(18,) leg + arm position targets for the mode.
+    def uses_arm_ik(self) -> bool:
+        return self.cfg.mode != "whole_body" or self.cfg.arm_prior == "ik"
 
-        IK increments accumulate on the previous arm *targets*, not on the measured joints: that is
+    def joint_targets(
+        self, model, data, kin: Kinematics, command: Command, arm_ik: jax.Array, action
+    ) -> tuple[jax.Array, jax.Array]:
+        """(18,) leg + arm position targets for the mode, and the next arm IK state (6,).
+
+        IK increments accumulate on the previous IK targets, not on the measured joints: that is
         integral action, which removes the steady-state sag of the position servos under gravity.
+        The whole_body residual is added after the integrator, so it never winds it up.
         """
-        mode = self.cfg.mode
-        default = jnp.concatenate([self._default_leg, self._default_arm])
-        if mode == "whole_body":
-            targets = default + self._action_scale * action
+        cfg = self.cfg
+        if self.uses_arm_ik():
+            step = cfg.ik_gain * self._ik_delta(model, data, kin, command)
+            arm_ik = jnp.clip(arm_ik + step, self._joint_lo[12:], self._joint_hi[12:])
+        if cfg.mode == "whole_body":
+            legs = self._default_leg + self._action_scale[:12] * action[:12]
+            if cfg.arm_prior == "ik":
+                arm = arm_ik + cfg.arm_residual_scale * action[12:]
+            else:
+                arm = self._default_arm + self._action_scale[12:] * action[12:]
         else:
             legs = self._default_leg
-            if mode == "decoupled":
+            if cfg.mode == "decoupled":
                 legs = legs + self._action_scale[:12] * action
-            arm = info.last_targets[12:] + self.cfg.ik_gain * self._ik_delta(
-                model, data, kin, info.command
-            )
-            targets = jnp.concatenate([legs, arm])
-        return jnp.clip(targets, self._joint_lo, self._joint_hi)
+            arm = arm_ik
+        targets = jnp.concatenate([legs, arm])
+        return jnp.clip(targets, self._joint_lo, self._joint_hi), arm_ik
 
     def _ik_delta(self, model, data, kin: Kinematics, command: Command) -> jax.Array:
         target_pos = kin.frame_origin + kin.frame_rot @ command.ee_pos
@@ -754,14 +784,17 @@ class WholeBodyEnv:
         """One unnoised actor frame from physics state, for controllers that keep their own history."""
         return self._frame(self._kinematics(self._mjx_model, data), (command, last_action))
 
-    def joint_targets_from_action(self, action: jax.Array) -> jax.Array:
-        """(18,) leg + arm targets of a whole-body action (default + scale * action, clipped)."""
+    def policy_joint_targets(
+        self, data: mjx.Data, command: Command, arm_ik: jax.Array, action: jax.Array
+    ) -> tuple[jax.Array, jax.Array]:
+        """Deploy-time `joint_targets` from physics state (kinematics + subtree CoM computed).
+
+        Returns (18,) leg + arm targets and the next arm IK state, exactly as in training.
+        """
         if self.cfg.mode != "whole_body":
-            raise ValueError(
-                f"joint_targets_from_action is for whole_body mode, not {self.cfg.mode!r}"
-            )
-        default = jnp.concatenate([self._default_leg, self._default_arm])
-        return jnp.clip(default + self._action_scale * action, self._joint_lo, self._joint_hi)
+            raise ValueError(f"policy_joint_targets is for whole_body mode, not {self.cfg.mode!r}")
+        kin = self._kinematics(self._mjx_model, data)
+        return self.joint_targets(self._mjx_model, data, kin, command, arm_ik, action)
 
     # ----- helpers for construction -----------------------------------------------------------
     def _dummy_info_parts(self):

@@ -55,9 +55,11 @@ def test_vmapped_random_rollout_matches_spec_and_stays_finite(env):
     assert float(done.sum()) >= 0
 
 
-def test_arm_only_ik_reaches_a_reachable_target():
+@pytest.mark.parametrize("mode", ["arm_only", "whole_body"])
+def test_ik_arm_reaches_a_reachable_target(mode):
+    """arm_only, and whole_body's IK prior with zero policy actions, track a reachable goal."""
     cfg = TaskConfig(
-        mode="arm_only",
+        mode=mode,
         randomization=RandomizationConfig(enabled=False),
         obs_noise=0.0,
         command=CommandConfig(
@@ -70,14 +72,14 @@ def test_arm_only_ik_reaches_a_reachable_target():
         ),
     )
     env = WholeBodyEnv(cfg)
-    assert env.action_size == 0
+    assert env.action_size == {"arm_only": 0, "whole_body": 18}[mode]
 
     @jax.jit
     def run(key):
         s = env.reset(key)
 
         def body(s, _):
-            s = env.step(s, jnp.zeros(0))
+            s = env.step(s, jnp.zeros(env.action_size))
             return s, s.metrics["track/ee_pos_err"]
 
         return jax.lax.scan(body, s, None, length=100)
@@ -92,8 +94,31 @@ def test_arm_only_ik_reaches_a_reachable_target():
     )
     assert float(err[-1]) < 0.01
     assert float(err.max()) < 0.1  # lag while the goal ramps over 1 s
-    # The base stands still in arm_only mode.
-    np.testing.assert_allclose(np.asarray(state.info.command.base_twist), 0.0)
+    if mode == "arm_only":  # the base stands still in arm_only mode
+        np.testing.assert_allclose(np.asarray(state.info.command.base_twist), 0.0)
+
+
+def test_whole_body_arm_prior_none_is_pure_rl_and_residual_is_bounded(env):
+    """Without the IK prior, zero actions hold the default arm; with it, a residual of one unit
+    moves each arm target by exactly `arm_residual_scale` from the IK state."""
+    from envs import robot
+
+    pure = WholeBodyEnv(TaskConfig(arm_prior="none"))
+    state = env.reset(jax.random.PRNGKey(0))
+    kin = env._kinematics(env.mjx_model, state.data)
+    arm_ik = state.info.arm_ik
+    zero, one = jnp.zeros(18), jnp.zeros(18).at[12:].set(1.0)
+    t_pure, _ = pure.joint_targets(
+        pure.mjx_model, state.data, kin, state.info.command, arm_ik, zero
+    )
+    np.testing.assert_allclose(np.asarray(t_pure[12:]), robot.DEFAULT_ARM_POS, atol=1e-6)
+    t0, ik0 = env.joint_targets(env.mjx_model, state.data, kin, state.info.command, arm_ik, zero)
+    t1, ik1 = env.joint_targets(env.mjx_model, state.data, kin, state.info.command, arm_ik, one)
+    np.testing.assert_allclose(np.asarray(ik0), np.asarray(ik1))  # residual never winds up the IK
+    np.testing.assert_allclose(np.asarray(t0[12:]), np.asarray(ik0), atol=1e-6)
+    lo, hi = env._joint_lo[12:], env._joint_hi[12:]
+    expected = jnp.clip(ik0 + env.cfg.arm_residual_scale, lo, hi)
+    np.testing.assert_allclose(np.asarray(t1[12:]), np.asarray(expected), atol=1e-6)
 
 
 @pytest.mark.parametrize(
@@ -102,6 +127,8 @@ def test_arm_only_ik_reaches_a_reachable_target():
         (lambda: TaskConfig(mode="legs_only"), "mode"),
         (lambda: TaskConfig(ctrl_dt=0.013, sim_dt=0.005), "multiple"),
         (lambda: TaskConfig(obs_history=0), "obs_history"),
+        (lambda: TaskConfig(arm_prior="learned"), "arm_prior"),
+        (lambda: TaskConfig(arm_residual_scale=-0.1), "arm_residual_scale"),
         (lambda: CommandConfig(ee_radius=(0.9, 0.3)), "ee_radius"),
         (lambda: CommandConfig(zero_twist_prob=1.5), "zero_twist_prob"),
         (lambda: CommandLimits(vx=(0.2, 0.8)), "contain 0"),
