@@ -35,6 +35,7 @@ import numpy as np  # noqa: E402
 from envs.render import CameraConfig, CameraRenderer  # noqa: E402
 from envs.scenes import SCENES, make_scene  # noqa: E402
 from skills.data import EpisodeData, read_episode, write_episode  # noqa: E402
+from wbc.task import CommandConfig  # noqa: E402
 from wbc.teleop.experts import ExpertConfig, make_expert  # noqa: E402
 from wbc.teleop.rollout import RolloutConfig, run_episode  # noqa: E402
 
@@ -152,7 +153,9 @@ def collect(cfg: CollectConfig, progress: bool = True) -> dict:
             seed = cfg.seed + i
             variant = scene.sample(seed, cfg.split)
             model, data = scene.build(variant)
-            expert = make_expert(scene, variant, ExpertConfig(), seed=seed)
+            # The expert writes commands in the controller's frame (a checkpoint may differ).
+            frame_cfg = getattr(controller, "command_cfg", None) or CommandConfig()
+            expert = make_expert(scene, variant, ExpertConfig(command=frame_cfg), seed=seed)
             with CameraRenderer(model, cam_cfg) as renderer:
                 r = run_episode(
                     scene, variant, model, data, controller, expert, renderer, rollout_cfg

@@ -132,6 +132,7 @@ class WholeBodyPolicyController:
                 f"{checkpoint_dir}: checkpoint was trained in mode {task_cfg.mode!r}, not whole_body"
             )
         self.env = WholeBodyEnv(task_cfg)
+        self.command_cfg = task_cfg.command  # the frame its commands are expressed in
         self.policy = jax.jit(loaded.policy)
         self._robot_model = self.env.mj_model
         self._robot_data = mujoco.MjData(self._robot_model)
