@@ -634,11 +634,7 @@ def train(
                 key_eval = jax.random.fold_in(jax.random.PRNGKey(cfg.seed + 1), iteration)
                 eval_metrics = eval_fn(state.params, state.normalizer, key_eval)
                 metrics.update({k: float(v) for k, v in jax.device_get(eval_metrics).items()})
-            if iteration % cfg.log_interval == 0 or last or "eval/episode_return" in metrics:
-                history.append({"iteration": iteration, "env_steps": env_steps, **metrics})
-                logger.log(iteration, env_steps, metrics)
-                for cb in callbacks:
-                    cb(iteration, env_steps, metrics)
+            # Checkpoint before the callbacks: a callback that stops the run keeps this iteration.
             if (cfg.checkpoint_interval and iteration % cfg.checkpoint_interval == 0) or last:
                 ckpt.save(
                     iteration,
@@ -653,6 +649,11 @@ def train(
                     },
                 )
                 last_saved = iteration
+            if iteration % cfg.log_interval == 0 or last or "eval/episode_return" in metrics:
+                history.append({"iteration": iteration, "env_steps": env_steps, **metrics})
+                logger.log(iteration, env_steps, metrics)
+                for cb in callbacks:
+                    cb(iteration, env_steps, metrics)
     finally:
         logger.close()
         ckpt.close()
