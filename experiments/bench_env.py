@@ -4,7 +4,9 @@
     python experiments/bench_env.py --num-envs 1024,4096,8192 --json   # GPU sweep
 
 Compile time is excluded (one warm-up call of the same jitted scan). Random actions, domain
-randomisation on (one model per env), auto-reset not included (raw env speed).
+randomisation on (one model per env), auto-reset not included (raw env speed). `--physics-only`
+times the same scan with only the physics substeps (`mjx.step` x n_substeps, no observation,
+reward or command code): the difference is what the task code costs.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import time
 import jax
 import jax.numpy as jnp
 import tyro
+from mujoco import mjx
 
 from wbc.task import TaskConfig, WholeBodyEnv, make_randomization_fn
 
@@ -29,10 +32,13 @@ class Args:
     repeats: int = 3
     mode: str = "whole_body"
     json: bool = True
+    physics_only: bool = False  # time only the mjx.step substeps (task code excluded)
     out: str | None = None  # also append JSON lines here (default: $OUT/bench_env.jsonl if set)
 
 
-def bench(env: WholeBodyEnv, num_envs: int, steps: int, repeats: int) -> dict:
+def bench(
+    env: WholeBodyEnv, num_envs: int, steps: int, repeats: int, physics_only: bool = False
+) -> dict:
     rand_fn = make_randomization_fn(env)
     key = jax.random.PRNGKey(0)
     if rand_fn is None:
@@ -41,6 +47,16 @@ def bench(env: WholeBodyEnv, num_envs: int, steps: int, repeats: int) -> dict:
         models, axes = rand_fn(key, num_envs)
     reset = jax.jit(jax.vmap(env.reset_with_model, in_axes=(axes, 0)))
     step = jax.vmap(env.step_with_model, in_axes=(axes, 0, 0))
+    if physics_only:
+
+        def physics(model, state, action):
+            del action
+            data = jax.lax.fori_loop(
+                0, env.cfg.n_substeps, lambda _, d: mjx.step(model, d), state.data
+            )
+            return state.replace(data=data)
+
+        step = jax.vmap(physics, in_axes=(axes, 0, 0))
 
     @jax.jit
     def run(state, key):
@@ -64,6 +80,7 @@ def bench(env: WholeBodyEnv, num_envs: int, steps: int, repeats: int) -> dict:
     return {
         "bench": "env",
         "mode": env.cfg.mode,
+        "physics_only": physics_only,
         "num_envs": num_envs,
         "steps": steps,
         "env_steps_per_s": num_envs * steps / best,
@@ -75,7 +92,7 @@ def bench(env: WholeBodyEnv, num_envs: int, steps: int, repeats: int) -> dict:
         "host": platform.node(),
         "solver_iterations": env.cfg.solver.iterations,
         "ls_iterations": env.cfg.solver.ls_iterations,
-        "finite": bool(jnp.all(jnp.isfinite(state.obs.actor))),
+        "finite": bool(jnp.all(jnp.isfinite(state.data.qpos))),
     }
 
 
@@ -86,7 +103,7 @@ def main(args: Args) -> list[dict]:
     )
     results = []
     for n in [int(x) for x in args.num_envs.split(",")]:
-        r = bench(env, n, args.steps, args.repeats)
+        r = bench(env, n, args.steps, args.repeats, args.physics_only)
         results.append(r)
         print(json.dumps(r), flush=True)
         if out:

@@ -1,5 +1,7 @@
 """wbc.controller.DecoupledController in a plain robot scene (C MuJoCo, 50 Hz control)."""
 
+from pathlib import Path
+
 import mujoco
 import numpy as np
 import pytest
@@ -93,3 +95,36 @@ def test_call_before_reset_raises():
     cmd, _ = _goal_command(model, data, gripper=0.0)
     with pytest.raises(RuntimeError, match="reset"):
         DecoupledController()(data, cmd)
+
+
+SHIPPED_WBC = Path(__file__).resolve().parents[2] / "checkpoints" / "wbc"
+
+
+def test_shipped_wbc_policy_reaches_and_stands_in_a_full_collision_scene():
+    """The checkpoint under checkpoints/wbc (trained in MJX, feet-only contacts) drives the robot
+    in C MuJoCo with full collisions: it holds its stance and puts the EE on a reachable target."""
+    from wbc.controller import WholeBodyPolicyController
+
+    model, data = _robot()
+    idx = robot.RobotIndex.from_model(model)
+    cmd, _ = _goal_command(model, data, gripper=1.0)
+    start = data.site_xpos[idx.ee_site].copy()
+    ctl = WholeBodyPolicyController(SHIPPED_WBC)
+    assert ctl.command_cfg == ctl.env.cfg.command
+    ctl.reset(model, data)
+    ctrl = _run(model, data, ctl, cmd, steps=150)  # 3 s
+    origin, frame_rot = command_frame(data, idx.trunk_body, ctl.command_cfg)
+    target = origin + frame_rot @ np.asarray(cmd.ee_pos)
+    ee = data.site_xpos[idx.ee_site]
+    assert np.linalg.norm(target - start) > 0.1
+    assert np.linalg.norm(ee - target) < 0.03, f"EE {ee} vs target {target}"
+    assert data.qpos[idx.root_qpos + 2] > 0.3, "trunk fell"
+    assert np.linalg.norm(data.qpos[idx.root_qpos : idx.root_qpos + 2]) < 0.2, "base wandered"
+    assert np.all(np.isfinite(ctrl))
+
+
+def test_policy_controller_names_a_missing_checkpoint(tmp_path):
+    from wbc.controller import WholeBodyPolicyController
+
+    with pytest.raises(FileNotFoundError, match="config.json"):
+        WholeBodyPolicyController(tmp_path / "nope")
