@@ -25,7 +25,6 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported (headless
 
 import argparse  # noqa: E402
 import dataclasses  # noqa: E402
-import importlib  # noqa: E402
 import json  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -35,6 +34,7 @@ import numpy as np  # noqa: E402
 from envs.render import CameraConfig, CameraRenderer  # noqa: E402
 from envs.scenes import SCENES, make_scene  # noqa: E402
 from skills.data import EpisodeData, read_episode, write_episode  # noqa: E402
+from wbc.controller import make_controller  # noqa: E402
 from wbc.task import CommandConfig  # noqa: E402
 from wbc.teleop.experts import ExpertConfig, make_expert  # noqa: E402
 from wbc.teleop.rollout import RolloutConfig, run_episode  # noqa: E402
@@ -87,27 +87,6 @@ class CollectConfig:
     @classmethod
     def smoke(cls) -> CollectConfig:
         return cls(episodes=2, image_size=32, record_hz=10.0, sheet_episodes=2)
-
-
-def make_controller(spec: str, checkpoint: str):
-    """Build the low-level controller named by `spec` (see the module docstring)."""
-    if spec in ("decoupled", "wbc"):
-        try:
-            from wbc import controller as ctl
-        except ImportError as e:
-            raise RuntimeError(
-                f"controller {spec!r} needs wbc/controller.py (DecoupledController, "
-                f"WholeBodyPolicyController), which is not importable: {e}"
-            ) from e
-        if spec == "decoupled":
-            return ctl.DecoupledController()
-        if not Path(checkpoint).exists():
-            raise FileNotFoundError(f"WBC checkpoint folder not found: {checkpoint}")
-        return ctl.WholeBodyPolicyController(checkpoint)
-    if ":" not in spec:
-        raise ValueError(f"controller must be 'decoupled', 'wbc' or 'module:Class', got {spec!r}")
-    mod, cls = spec.split(":", 1)
-    return getattr(importlib.import_module(mod), cls)()
 
 
 def contact_sheet(paths: list[Path], frames_per_episode: int = 6) -> np.ndarray:

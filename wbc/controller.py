@@ -180,3 +180,21 @@ class WholeBodyPolicyController:
         ctrl[r.idx.arm_ctrl] = targets[12:]
         ctrl[r.idx.gripper_ctrl] = gripper_target(command)
         return ctrl
+
+
+def make_controller(spec: str, checkpoint: str | Path = "checkpoints/wbc") -> LowLevelController:
+    """The low-level controller named by `spec`: "decoupled", "wbc" (the policy in `checkpoint`)
+    or "module:Class" (any class with the `LowLevelController` methods, built without arguments).
+    """
+    if spec == "decoupled":
+        return DecoupledController()
+    if spec == "wbc":
+        if not Path(checkpoint).exists():
+            raise FileNotFoundError(f"WBC checkpoint folder not found: {checkpoint}")
+        return WholeBodyPolicyController(checkpoint)
+    if ":" not in spec:
+        raise ValueError(f"controller must be 'decoupled', 'wbc' or 'module:Class', got {spec!r}")
+    import importlib
+
+    mod, cls = spec.split(":", 1)
+    return getattr(importlib.import_module(mod), cls)()

@@ -1,0 +1,83 @@
+"""Success rates of the scripted experts through a low-level controller (no cameras, fast).
+
+    python experiments/expert_success.py --tasks tabletop_grasp ground_grasp --episodes 10
+    python experiments/expert_success.py --controller wbc --checkpoint checkpoints/wbc --tasks ground_grasp
+
+For each task and split (I.D., O.O.D.), seeds 0..N-1: sample a scene variant, build it, and run
+one episode of the task's scripted expert through the controller (50 Hz control, C MuJoCo) as
+`experiments/collect_demos.py` does, but without rendering or writing. Prints one JSON line per
+task/split and writes `expert_success.json` into `--out` (default: $OUT or the current folder).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+from envs.scenes import SCENES, make_scene
+from wbc.controller import make_controller
+from wbc.task import CommandConfig
+from wbc.teleop.experts import ExpertConfig, make_expert
+from wbc.teleop.rollout import RolloutConfig, run_episode
+
+
+def success_rates(
+    task: str, split: str, episodes: int, controller_spec: str, checkpoint: str
+) -> dict:
+    scene = make_scene(task)
+    controller = make_controller(controller_spec, checkpoint)
+    frame_cfg = getattr(controller, "command_cfg", None) or CommandConfig()
+    ok = retries = diverged = 0
+    fails = []
+    t0 = time.perf_counter()
+    for seed in range(episodes):
+        variant = scene.sample(seed, split)
+        model, data = scene.build(variant)
+        expert = make_expert(scene, variant, ExpertConfig(command=frame_cfg), seed=seed)
+        r = run_episode(scene, variant, model, data, controller, expert, None, RolloutConfig())
+        ok += int(r.success)
+        retries += r.retries
+        diverged += int(r.diverged)
+        if not r.success:
+            fails.append(seed)
+    return {
+        "task": task,
+        "split": split,
+        "controller": controller_spec,
+        "success": ok,
+        "episodes": episodes,
+        "retries": retries,
+        "diverged": diverged,
+        "failed_seeds": fails,
+        "wall_s": round(time.perf_counter() - t0, 1),
+    }
+
+
+def main(argv: list[str] | None = None) -> list[dict]:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--tasks", nargs="+", default=list(SCENES), choices=SCENES)
+    p.add_argument("--splits", nargs="+", default=["id", "ood"], choices=["id", "ood"])
+    p.add_argument("--episodes", type=int, default=10)
+    p.add_argument("--controller", default="decoupled", help="decoupled | wbc | module:Class")
+    p.add_argument("--checkpoint", default="checkpoints/wbc")
+    p.add_argument("--out", default=os.environ.get("OUT", "."))
+    a = p.parse_args(argv)
+    if a.episodes < 1:
+        p.error(f"--episodes must be >= 1, got {a.episodes}")
+    rows = []
+    for task in a.tasks:
+        for split in a.splits:
+            row = success_rates(task, split, a.episodes, a.controller, a.checkpoint)
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "expert_success.json").write_text(json.dumps(rows, indent=2) + "\n")
+    return rows
+
+
+if __name__ == "__main__":
+    main()
