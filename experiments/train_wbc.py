@@ -64,15 +64,19 @@ def full() -> TrainWBCConfig:
 
 
 def cpu() -> TrainWBCConfig:
-    """What a CPU-only machine can finish in ~15 min: few envs, short schedule."""
+    """What a CPU-only machine can finish in ~15 min: few envs, short schedule.
+
+    64 envs, not more: jax 0.10.2's CPU runtime deadlocks executing the MJX env vmapped over
+    >= 128 envs on the 2-core machines (see `wbc.evaluate.CPU_CHUNK`).
+    """
     return TrainWBCConfig(
         name="cpu",
         ppo=PPOConfig(
-            num_envs=128,
+            num_envs=64,
             unroll_length=24,
             num_minibatches=4,
             num_updates_per_batch=4,
-            total_env_steps=128 * 24 * 100,
+            total_env_steps=64 * 24 * 100,
             eval_interval=50,
             num_eval_envs=16,
             checkpoint_interval=25,

@@ -55,6 +55,11 @@ from wbc.task import MODES, Mode, TaskConfig, WBCInfo, WholeBodyEnv
 Policy = Callable[[jax.Array], jax.Array]
 """Deterministic `obs_actor (B, actor_size) -> action (B, A)`."""
 
+# Envs per jitted call on CPU. jax 0.10.2's CPU runtime (2-core machine) deadlocks -- every thread
+# parked on a futex, no CPU used, forever -- executing our MJX env vmapped over >= 128 envs
+# (bench_env.py --num-envs 128 hangs after compiling; 64 runs); chunks of 64 avoid it.
+CPU_CHUNK = 64
+
 # Longer than any episode: a hold or timer that never expires [s].
 _NEVER = 1.0e9
 
@@ -77,6 +82,7 @@ class EvalConfig:
       envs_per_point: episodes per grid point (different initial yaw, joint noise, obs noise).
       modes: the modes to evaluate.
       seed: PRNG seed of the resets.
+      max_envs_per_call: envs per jitted rollout call (None: all on GPU, `CPU_CHUNK` on CPU).
     """
 
     ee_heights: tuple[float, ...] = (0.05, 0.2, 0.4, 0.6, 0.8, 1.0, 1.2)
@@ -93,6 +99,7 @@ class EvalConfig:
     envs_per_point: int = 4
     modes: tuple[Mode, ...] = MODES
     seed: int = 0
+    max_envs_per_call: int | None = None
 
     def __post_init__(self):
         for name in ("ee_heights", "ee_distances", "ee_yaws", "vx", "vy", "yaw_rate"):
@@ -116,6 +123,8 @@ class EvalConfig:
             )
         if self.envs_per_point < 1:
             raise ValueError(f"EvalConfig.envs_per_point={self.envs_per_point} must be >= 1")
+        if self.max_envs_per_call is not None and self.max_envs_per_call < 1:
+            raise ValueError(f"EvalConfig.max_envs_per_call={self.max_envs_per_call} must be >= 1")
         bad = [m for m in self.modes if m not in MODES]
         if bad or not self.modes or len(set(self.modes)) != len(self.modes):
             raise ValueError(f"EvalConfig.modes={self.modes}: distinct modes out of {MODES}")
@@ -369,8 +378,23 @@ def run_grid(
         "push_timer": jnp.asarray(grid.push_timer),
     }
     run = jax.jit(lambda a, k: rollout_grid(env, policy, a, num_steps, k))
-    trace = jax.device_get(run(arrays, jax.random.PRNGKey(cfg.seed)))
-    out = {f.name: np.asarray(getattr(trace, f.name)) for f in dataclasses.fields(Trace)}
+    n = int(arrays["twist"].shape[0])
+    chunk = min(n, cfg.max_envs_per_call or (n if jax.default_backend() == "gpu" else CPU_CHUNK))
+    pieces = []
+    for i, start in enumerate(range(0, n, chunk)):
+        # Pad the last chunk to the same size (repeating its last row): one compile for all.
+        idx = np.minimum(np.arange(start, start + chunk), n - 1)
+        part = {k: v[idx] for k, v in arrays.items()}
+        key = jax.random.fold_in(jax.random.PRNGKey(cfg.seed), i)
+        trace = jax.device_get(run(part, key))
+        keep = min(chunk, n - start)
+        pieces.append(
+            {
+                f.name: np.asarray(getattr(trace, f.name))[:, :keep]
+                for f in dataclasses.fields(Trace)
+            }
+        )
+    out = {k: np.concatenate([p[k] for p in pieces], axis=1) for k in pieces[0]}
     drift = max(
         float(np.max(np.abs(out["cmd_ee_pos"] - grid.ee_pos[None]))),
         float(np.max(np.abs(out["cmd_twist"] - grid.twist[None]))),

@@ -107,6 +107,22 @@ def test_arm_only_rollout_keeps_the_grid_command(env, rollout):
     assert np.all(np.isfinite(trace["ee_world_z"]))
 
 
+def test_chunked_rollout_keeps_rows_in_grid_order(env, rollout):
+    """Chunks smaller than the grid (the CPU path), with a padded last chunk, reassemble in order."""
+    grid, whole = rollout
+    chunk = max(1, grid.size // 2 - 1)  # does not divide the grid: the last chunk is padded
+    assert grid.size % chunk
+    trace = run_grid(env, None, grid, dataclasses.replace(CFG, max_envs_per_call=chunk))
+    assert {k: v.shape for k, v in trace.items()} == {k: v.shape for k, v in whole.items()}
+    steps = trace["cmd_ee_pos"].shape[0]
+    np.testing.assert_allclose(
+        trace["cmd_ee_pos"], np.broadcast_to(grid.ee_pos, (steps, grid.size, 3))
+    )
+    assert np.all(trace["ee_pos_err"][-1] < trace["ee_pos_err"][0])
+    with pytest.raises(ValueError, match="max_envs_per_call"):
+        EvalConfig(max_envs_per_call=0)
+
+
 def test_summary_of_arm_only(env, rollout):
     grid, trace = rollout
     res = summarize(
