@@ -110,8 +110,8 @@ def test_arm_only_rollout_keeps_the_grid_command(env, rollout):
 def test_chunked_rollout_keeps_rows_in_grid_order(env, rollout):
     """Chunks smaller than the grid (the CPU path), with a padded last chunk, reassemble in order."""
     grid, whole = rollout
-    chunk = max(1, grid.size // 2 - 1)  # does not divide the grid: the last chunk is padded
-    assert grid.size % chunk
+    # The largest chunk that does not divide the grid: two calls, the last one padded.
+    chunk = next(c for c in range(grid.size - 1, 1, -1) if grid.size % c)
     trace = run_grid(env, None, grid, dataclasses.replace(CFG, max_envs_per_call=chunk))
     assert {k: v.shape for k, v in trace.items()} == {k: v.shape for k, v in whole.items()}
     steps = trace["cmd_ee_pos"].shape[0]
