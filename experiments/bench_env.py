@@ -5,7 +5,7 @@
 
 Compile time is excluded (one warm-up call of the same jitted scan). Random actions, domain
 randomisation on (one model per env), auto-reset not included (raw env speed). `--physics-only`
-times the same scan with only the physics substeps (`mjx.step` x n_substeps, no observation,
+times the same scan with only the physics substeps (`WholeBodyEnv.physics`, no observation,
 reward or command code): the difference is what the task code costs.
 """
 
@@ -20,7 +20,6 @@ import time
 import jax
 import jax.numpy as jnp
 import tyro
-from mujoco import mjx
 
 from wbc.task import TaskConfig, WholeBodyEnv, make_randomization_fn
 
@@ -51,10 +50,7 @@ def bench(
 
         def physics(model, state, action):
             del action
-            data = jax.lax.fori_loop(
-                0, env.cfg.n_substeps, lambda _, d: mjx.step(model, d), state.data
-            )
-            return state.replace(data=data)
+            return state.replace(data=env.physics(model, state.data))
 
         step = jax.vmap(physics, in_axes=(axes, 0, 0))
 

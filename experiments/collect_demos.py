@@ -35,8 +35,7 @@ from envs.render import CameraConfig, CameraRenderer  # noqa: E402
 from envs.scenes import SCENES, make_scene  # noqa: E402
 from skills.data import EpisodeData, read_episode, write_episode  # noqa: E402
 from wbc.controller import make_controller  # noqa: E402
-from wbc.task import CommandConfig  # noqa: E402
-from wbc.teleop.experts import ExpertConfig, make_expert  # noqa: E402
+from wbc.teleop.experts import expert_config_for, make_expert  # noqa: E402
 from wbc.teleop.rollout import RolloutConfig, run_episode  # noqa: E402
 
 
@@ -117,6 +116,7 @@ def collect(cfg: CollectConfig, progress: bool = True) -> dict:
 
     scene = make_scene(cfg.task)
     controller = make_controller(cfg.controller, cfg.checkpoint)
+    expert_cfg = expert_config_for(controller)  # commands in the controller's frame
     out = cfg.out_dir
     out.mkdir(parents=True, exist_ok=True)
     rollout_cfg = RolloutConfig(record_hz=cfg.record_hz)
@@ -132,9 +132,7 @@ def collect(cfg: CollectConfig, progress: bool = True) -> dict:
             seed = cfg.seed + i
             variant = scene.sample(seed, cfg.split)
             model, data = scene.build(variant)
-            # The expert writes commands in the controller's frame (a checkpoint may differ).
-            frame_cfg = getattr(controller, "command_cfg", None) or CommandConfig()
-            expert = make_expert(scene, variant, ExpertConfig(command=frame_cfg), seed=seed)
+            expert = make_expert(scene, variant, expert_cfg, seed=seed)
             with CameraRenderer(model, cam_cfg) as renderer:
                 r = run_episode(
                     scene, variant, model, data, controller, expert, renderer, rollout_cfg

@@ -19,8 +19,7 @@ from pathlib import Path
 
 from envs.scenes import SCENES, make_scene
 from wbc.controller import make_controller
-from wbc.task import CommandConfig
-from wbc.teleop.experts import ExpertConfig, make_expert
+from wbc.teleop.experts import expert_config_for, make_expert
 from wbc.teleop.rollout import RolloutConfig, run_episode
 
 
@@ -29,14 +28,14 @@ def success_rates(
 ) -> dict:
     scene = make_scene(task)
     controller = make_controller(controller_spec, checkpoint)
-    frame_cfg = getattr(controller, "command_cfg", None) or CommandConfig()
+    expert_cfg = expert_config_for(controller)  # commands in the controller's frame
     ok = retries = diverged = 0
     fails = []
     t0 = time.perf_counter()
     for seed in range(episodes):
         variant = scene.sample(seed, split)
         model, data = scene.build(variant)
-        expert = make_expert(scene, variant, ExpertConfig(command=frame_cfg), seed=seed)
+        expert = make_expert(scene, variant, expert_cfg, seed=seed)
         r = run_episode(scene, variant, model, data, controller, expert, None, RolloutConfig())
         ok += int(r.success)
         retries += r.retries

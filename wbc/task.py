@@ -230,7 +230,6 @@ class WBCInfo:
     ee_traj: EETrajectory
     twist_timer: jax.Array  # () [s] until the next twist resample
     last_action: jax.Array  # (action_size,)
-    last_targets: jax.Array  # (18,) joint targets applied last step
     arm_ik: jax.Array  # (6,) integral state of the arm IK (targets before any policy residual)
     feet_air_time: jax.Array  # (4,)
     last_contact: jax.Array  # (4,)
@@ -355,7 +354,6 @@ class WholeBodyEnv:
             ee_traj=ee_traj,
             twist_timer=jnp.asarray(cfg.command.twist_resample_seconds),
             last_action=jnp.zeros(self.action_size),
-            last_targets=jnp.concatenate([self._default_leg, self._default_arm]),
             arm_ik=qpos[self.idx.arm_qpos],
             feet_air_time=jnp.zeros(4),
             last_contact=jnp.ones(4),
@@ -391,7 +389,7 @@ class WholeBodyEnv:
         )
         data = self._maybe_push(data, info, k_push)
         data = data.replace(ctrl=ctrl)
-        data = jax.lax.fori_loop(0, cfg.n_substeps, lambda _, d: mjx.step(model, d), data)
+        data = self.physics(model, data)
         kin = self._kinematics(model, data)
 
         # Feet air time (legged_gym): contact filtered over two steps against flicker.
@@ -428,7 +426,6 @@ class WholeBodyEnv:
             ee_traj=ee_traj,
             twist_timer=twist_timer,
             last_action=last_action,
-            last_targets=targets,
             arm_ik=arm_ik,
             feet_air_time=air_time * (1 - contact_filt),
             last_contact=contact,
@@ -462,8 +459,9 @@ class WholeBodyEnv:
         )
 
     # ----- pieces ---------------------------------------------------------------------------
-    def uses_arm_ik(self) -> bool:
-        return self.cfg.mode != "whole_body" or self.cfg.arm_prior == "ik"
+    def physics(self, model: mjx.Model, data: mjx.Data) -> mjx.Data:
+        """One control step of physics: `n_substeps` MJX steps at the targets already in ctrl."""
+        return jax.lax.fori_loop(0, self.cfg.n_substeps, lambda _, d: mjx.step(model, d), data)
 
     def joint_targets(
         self, model, data, kin: Kinematics, command: Command, arm_ik: jax.Array, action
@@ -475,7 +473,7 @@ class WholeBodyEnv:
         The whole_body residual is added after the integrator, so it never winds it up.
         """
         cfg = self.cfg
-        if self.uses_arm_ik():
+        if cfg.mode != "whole_body" or cfg.arm_prior == "ik":
             step = cfg.ik_gain * self._ik_delta(model, data, kin, command)
             arm_ik = jnp.clip(arm_ik + step, self._joint_lo[12:], self._joint_hi[12:])
         if cfg.mode == "whole_body":

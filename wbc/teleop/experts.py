@@ -87,6 +87,12 @@ class ExpertConfig:
     command: CommandConfig = dataclasses.field(default_factory=CommandConfig)
 
 
+def expert_config_for(controller: object) -> ExpertConfig:
+    """Expert settings whose command frame is `controller`'s (`command_cfg`, e.g. a WBC
+    checkpoint's `task.command`); the default frame for controllers that do not name one."""
+    return ExpertConfig(command=getattr(controller, "command_cfg", None) or CommandConfig())
+
+
 def world_to_command(
     model: mujoco.MjModel, data: mujoco.MjData, pos: np.ndarray, rot: np.ndarray, cfg: CommandConfig
 ) -> tuple[np.ndarray, np.ndarray]:
