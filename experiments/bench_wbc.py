@@ -88,7 +88,10 @@ def our_env_factory(tiny: bool) -> tuple[Any, RandomizationFn | None]:
 def our_ppo_config(num_envs: int, tiny: bool) -> PPOConfig:
     """>>> HOOK: our trainer's settings for the whole-body env at `num_envs` envs. <<<"""
     # The train_wbc "full" preset's PPO settings (unroll 24, 4 minibatches, 5 epochs), at n envs.
-    from experiments.train_wbc import full
+    try:
+        from experiments.train_wbc import full
+    except ModuleNotFoundError:  # `python experiments/bench_wbc.py`: its folder is sys.path[0]
+        from train_wbc import full
 
     cfg = dataclasses.replace(full().ppo, num_envs=num_envs)
     if tiny:
@@ -545,7 +548,32 @@ def main(argv: list[str] | None = None) -> list[dict]:
 
     _emit(rows, meta, args.json)
 
+    # Training suites first, the anchor right after ours: a call cut short by its time limit
+    # still has the headline ratio in its log.
     for n in counts:
+        if "ours" in suites:
+            cfg = our_ppo_config(n, tiny)
+            r = measure_our_ppo(ours_env, cfg, ours_dr, ppo_iters, warmup)
+            _emit(
+                rows,
+                {"bench": "ppo", "trainer": "ours", "env": "wbc", "num_envs": n, **r},
+                args.json,
+            )
+        if "anchor" in suites:
+            r = measure_brax_ppo(n, tiny, intervals)
+            _emit(
+                rows,
+                {"bench": "ppo", "trainer": "brax", "env": "go1", "num_envs": n, **r},
+                args.json,
+            )
+        if "go1_ours" in suites:
+            cfg = go1_our_ppo_config(go1_params, n, tiny)
+            r = measure_our_ppo(go1, cfg, go1_rand, ppo_iters, warmup)
+            _emit(
+                rows,
+                {"bench": "ppo", "trainer": "ours", "env": "go1", "num_envs": n, **r},
+                args.json,
+            )
         if "env_wbc" in suites:
             mode = our_ppo_config(n, tiny).reset_mode
             tenv = wrap_for_training(
@@ -582,29 +610,6 @@ def main(argv: list[str] | None = None) -> list[dict]:
             _emit(
                 rows,
                 {"bench": "env", "env": "go1", "wrapper": "playground", "num_envs": n, **r},
-                args.json,
-            )
-        if "ours" in suites:
-            cfg = our_ppo_config(n, tiny)
-            r = measure_our_ppo(ours_env, cfg, ours_dr, ppo_iters, warmup)
-            _emit(
-                rows,
-                {"bench": "ppo", "trainer": "ours", "env": "wbc", "num_envs": n, **r},
-                args.json,
-            )
-        if "go1_ours" in suites:
-            cfg = go1_our_ppo_config(go1_params, n, tiny)
-            r = measure_our_ppo(go1, cfg, go1_rand, ppo_iters, warmup)
-            _emit(
-                rows,
-                {"bench": "ppo", "trainer": "ours", "env": "go1", "num_envs": n, **r},
-                args.json,
-            )
-        if "anchor" in suites:
-            r = measure_brax_ppo(n, tiny, intervals)
-            _emit(
-                rows,
-                {"bench": "ppo", "trainer": "brax", "env": "go1", "num_envs": n, **r},
                 args.json,
             )
 

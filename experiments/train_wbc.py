@@ -46,14 +46,17 @@ class TrainWBCConfig:
 
 
 def full() -> TrainWBCConfig:
-    """The GPU schedule: 8192 envs x 24 steps, adaptive LR (VBC/rsl_rl-like)."""
+    """The GPU schedule: 8192 envs x 24 steps, 5 epochs x 8 minibatches, adaptive LR (rsl_rl-like)."""
     return TrainWBCConfig(
         name="full",
         ppo=PPOConfig(
             num_envs=8192,
             unroll_length=24,
-            num_minibatches=4,
+            # 8 minibatches of 24 k transitions (rsl_rl's size at 4096 envs) rather than 4 of 49 k:
+            # twice the gradient steps per sample; 4 x 5 learned the twist too slowly.
+            num_minibatches=8,
             num_updates_per_batch=5,
+            entropy_coef=0.005,  # at 0.01 the action std grew 0.50 -> 0.61 over the first run
             total_env_steps=400_000_000,
             eval_interval=50,
             num_eval_envs=256,

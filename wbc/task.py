@@ -52,16 +52,18 @@ class RewardScales:
     Scales are per second: the env multiplies by ctrl_dt (legged_gym convention).
     """
 
-    tracking_lin_vel: float = 1.5
-    tracking_ang_vel: float = 0.8
+    # Twist tracking weighted up from 1.5 / 0.8: the first H100 run (78 M steps) met the EE goal but
+    # settled at ~0.2 m/s vx error, with the EE terms paying 2x what the twist terms did.
+    tracking_lin_vel: float = 2.5
+    tracking_ang_vel: float = 1.2
     tracking_ee_pos: float = 3.0
     tracking_ee_ori: float = 0.6
     lin_vel_z: float = -1.0
     ang_vel_xy: float = -0.05
     orientation: float = -2.0
     base_height: float = -30.0
-    action_rate: float = -0.02
-    torques: float = -0.05
+    action_rate: float = -0.01  # halved with torques: both grew ~2x once the policy stepped
+    torques: float = -0.02
     joint_limits: float = -5.0
     feet_air_time: float = 1.0
     stand_still: float = -0.3
