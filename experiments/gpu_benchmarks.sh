@@ -22,9 +22,11 @@ OUT=${OUT:-runs/bench}
 export OUT PYTHONUNBUFFERED=1 MUJOCO_GL=disabled
 mkdir -p "$OUT"
 
+# Wheels: .whl/ (core), .whl_anchor/ (playground for `wbc`), .whl_lerobot/ (lerobot for `skill`);
+# split so each call's carry stays under the device's 64 MiB.
 if [ -d .whl ]; then
   python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site \
-    .whl/*.whl || exit 1
+    .whl*/*.whl || exit 1
   export PYTHONPATH=/tmp/site:$PWD
 fi
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv >"$OUT/gpu.txt" 2>&1

@@ -1,15 +1,19 @@
 """Checkpoints of the WBC trainer: params + optimiser + normaliser + env state + config, via orbax.
 
 A run directory holds `config.json` (the full config, written once) and
-`checkpoints/<iteration>/` with three items:
+`checkpoints/<iteration>/` with four items:
 
-* `state`: every leaf of the whole `TrainState` pytree (params, optimiser state, normaliser, env
-  state, RNG, learning rate, iteration), stored flat by leaf index (orbax cannot store the
-  zero-size arrays `mjx.Data` carries, so those are rebuilt from the target) and restored into
-  an abstract target so shardings are preserved and `--resume` continues bit-for-bit;
+* `learner`: every leaf of the `TrainState` except the env state (params, optimiser state,
+  normaliser, RNG, learning rate, iteration), stored flat by leaf index and restored into an
+  abstract target so shardings are preserved;
+* `env`: the batched env state (physics, task carry, per-env randomised models), stored the same
+  way (orbax cannot store the zero-size arrays `mjx.Data` carries, so those are rebuilt from the
+  target). With it `--resume` continues bit-for-bit. It is by far the largest item (about 415 MB
+  at 8192 whole-body envs), so it may be dropped to move a run between machines
+  (`tar --exclude='*/env'`): `--resume` then restores the learner and resets the envs afresh;
 * `policy`: just `{"params", "normalizer"}` as plain nested dicts, loadable without building
   the env or the trainer (deploy, export, tests on CPU);
-* `meta`: JSON (iteration, env steps, normaliser clip, wall time, versions).
+* `meta`: JSON (iteration, env steps, normaliser clip, wall time, versions, leaf paths).
 
 Saving is synchronous: states are small next to a training iteration, and a synchronous save
 lets the trainer donate the state buffers to the next step without racing the writer.
@@ -33,6 +37,15 @@ from wbc.types import Params
 
 CONFIG_FILE = "config.json"
 CHECKPOINT_DIR = "checkpoints"
+LEARNER_ITEM = "learner"
+ENV_ITEM = "env"
+
+
+def _flatten(tree: Any) -> tuple[dict[str, jax.Array], list[str]]:
+    """Leaves by index (orbax keys), zero-size leaves left out, and every leaf's path."""
+    leaves_with_path = jax.tree_util.tree_flatten_with_path(tree)[0]
+    flat = {f"{i:06d}": x for i, (_, x) in enumerate(leaves_with_path) if x.size}
+    return flat, [jax.tree_util.keystr(p) for p, _ in leaves_with_path]
 
 
 def write_config(run_dir: str | Path, config: dict[str, Any]) -> Path:
@@ -91,8 +104,9 @@ class Checkpointer:
     def save(
         self,
         step: int,
-        state: Any,
+        learner: Any,
         *,
+        env: Any,
         params: Params,
         normalizer: ObsNormalizer,
         meta: dict[str, Any],
@@ -101,24 +115,27 @@ class Checkpointer:
 
         Args:
           step: iteration number (the checkpoint's name).
-          state: the full train-state pytree.
-          params: the policy/value params inside it (saved again as the `policy` item).
-          normalizer: the observation normaliser inside it.
+          learner: the train state without its env state (a pytree).
+          env: the batched env state (a pytree).
+          params: the policy/value params inside `learner` (saved again as the `policy` item).
+          normalizer: the observation normaliser inside `learner`.
           meta: JSON-serialisable extras.
         """
-        leaves_with_path = jax.tree_util.tree_flatten_with_path(state)[0]
-        flat = {f"{i:06d}": x for i, (_, x) in enumerate(leaves_with_path) if x.size}
+        learner_flat, learner_paths = _flatten(learner)
+        env_flat, env_paths = _flatten(env)
         meta = dict(
             meta,
             normalizer_clip=normalizer.clip,
             normalizer_enabled=normalizer.enabled,
-            state_leaves=[jax.tree_util.keystr(p) for p, _ in leaves_with_path],
+            learner_leaves=learner_paths,
+            env_leaves=env_paths,
         )
         policy = {"params": params, "normalizer": _normalizer_to_dict(normalizer)}
         self._manager.save(
             step,
             args=ocp.args.Composite(
-                state=ocp.args.StandardSave(flat),
+                **{LEARNER_ITEM: ocp.args.StandardSave(learner_flat)},
+                **{ENV_ITEM: ocp.args.StandardSave(env_flat)},
                 policy=ocp.args.StandardSave(policy),
                 meta=ocp.args.JsonSave(meta),
             ),
@@ -126,33 +143,57 @@ class Checkpointer:
         )
         self._manager.wait_until_finished()
 
-    def restore_state(self, step: int, abstract_state: Any) -> tuple[Any, dict[str, Any]]:
-        """Restore the full train state of iteration `step`.
+    def has_env_state(self, step: int) -> bool:
+        """Whether checkpoint `step` still holds its `env` item (it may have been dropped)."""
+        return (self.directory / str(step) / ENV_ITEM).is_dir()
+
+    def restore_state(
+        self, step: int, abstract_learner: Any, abstract_env: Any
+    ) -> tuple[Any, Any | None, dict[str, Any]]:
+        """Restore the train state of iteration `step`.
 
         Args:
           step: iteration to restore.
-          abstract_state: pytree of `jax.ShapeDtypeStruct` (with shardings) of the state.
+          abstract_learner: pytree of `jax.ShapeDtypeStruct` (with shardings) of the learner.
+          abstract_env: the same for the env state.
 
         Returns:
-          (state, meta).
+          (learner, env state or None when the checkpoint's `env` item was dropped, meta).
+
+        Raises:
+          ValueError: the checkpoint holds a state of another structure, or one written before
+            the learner/env split.
         """
+        where = self.directory / str(step)
         meta = dict(
             self._manager.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))[
                 "meta"
             ]
         )
-        leaves_with_path, treedef = jax.tree_util.tree_flatten_with_path(abstract_state)
-        paths = [jax.tree_util.keystr(p) for p, _ in leaves_with_path]
-        if paths != meta["state_leaves"]:
-            missing = sorted(set(meta["state_leaves"]) ^ set(paths))[:10]
+        if "learner_leaves" not in meta:
             raise ValueError(
-                f"checkpoint {self.directory / str(step)} holds a train state of another structure "
-                f"(code or config changed); differing leaves: {missing}"
+                f"checkpoint {where} predates the learner/env split of train states (it has no "
+                f"'{LEARNER_ITEM}' item); it cannot be resumed, but its policy still loads"
+            )
+        learner = self._restore_item(step, LEARNER_ITEM, abstract_learner, meta["learner_leaves"])
+        env = None
+        if self.has_env_state(step):
+            env = self._restore_item(step, ENV_ITEM, abstract_env, meta["env_leaves"])
+        return learner, env, meta
+
+    def _restore_item(self, step: int, item: str, abstract: Any, saved_paths: list[str]) -> Any:
+        leaves_with_path, treedef = jax.tree_util.tree_flatten_with_path(abstract)
+        paths = [jax.tree_util.keystr(p) for p, _ in leaves_with_path]
+        if paths != saved_paths:
+            differing = sorted(set(saved_paths) ^ set(paths))[:10]
+            raise ValueError(
+                f"checkpoint {self.directory / str(step)} holds a '{item}' state of another "
+                f"structure (code or config changed); differing leaves: {differing}"
             )
         target = {f"{i:06d}": x for i, (_, x) in enumerate(leaves_with_path) if math.prod(x.shape)}
         flat = self._manager.restore(
-            step, args=ocp.args.Composite(state=ocp.args.StandardRestore(target))
-        )["state"]
+            step, args=ocp.args.Composite(**{item: ocp.args.StandardRestore(target)})
+        )[item]
         leaves = []
         for i, (_, x) in enumerate(leaves_with_path):
             key = f"{i:06d}"
@@ -160,7 +201,7 @@ class Checkpointer:
                 leaves.append(flat[key])
             else:
                 leaves.append(jax.device_put(jnp.zeros(x.shape, x.dtype), x.sharding))
-        return jax.tree_util.tree_unflatten(treedef, leaves), meta
+        return jax.tree_util.tree_unflatten(treedef, leaves)
 
     def close(self) -> None:
         self._manager.close()

@@ -580,7 +580,19 @@ def train(
         target = jax.tree.map(
             lambda s, sh: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=sh), abstract, shardings
         )
-        state, _ = ckpt.restore_state(step, target)
+        learner, env_state, _ = ckpt.restore_state(
+            step, target.replace(env_state=None), target.env_state
+        )
+        if env_state is None:  # dropped to move the run between machines: fresh resets
+            print(
+                f"resume: checkpoint {step} has no env state; the {cfg.num_envs} envs start "
+                "from fresh resets (params, optimiser, normaliser and RNG are restored)",
+                flush=True,
+            )
+            env_state = jax.jit(train_env.reset, out_shardings=shardings.env_state)(
+                jax.random.fold_in(learner.key, step)
+            )
+        state = learner.replace(env_state=env_state)
     else:
         write_config(run_dir, full_config)
         state = jax.jit(init_fn, out_shardings=shardings)(key)
@@ -638,7 +650,8 @@ def train(
             if (cfg.checkpoint_interval and iteration % cfg.checkpoint_interval == 0) or last:
                 ckpt.save(
                     iteration,
-                    state,
+                    state.replace(env_state=None),
+                    env=state.env_state,
                     params=state.params,
                     normalizer=state.normalizer,
                     meta={

@@ -38,7 +38,10 @@ SCRIPT = textwrap.dedent(
     target = jax.tree.map(
         lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=x.sharding), s
     )
-    restored, meta = Checkpointer(run_dir).restore_state(3, target)
+    learner, env_state, meta = Checkpointer(run_dir).restore_state(
+        3, target.replace(env_state=None), target.env_state
+    )
+    restored = learner.replace(env_state=env_state)
     chex.assert_trees_all_equal(jax.device_get(restored), jax.device_get(s))
     print(json.dumps({
         "devices": jax.device_count(),

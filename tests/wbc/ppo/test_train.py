@@ -139,6 +139,29 @@ def test_resume_continues_bit_for_bit(smoke_run, env, tmp_path):
     assert resumed.history[-1]["eval/episode_return"] == result.history[-1]["eval/episode_return"]
 
 
+def test_resume_without_env_state_restores_learner_and_resets_envs(smoke_run, env, tmp_path, capsys):
+    """A run moved between machines without its (large) `env` items still resumes."""
+    result, final, _, _ = smoke_run
+    run_dir = tmp_path / "moved"
+    shutil.copytree(result.run_dir, run_dir)
+    shutil.rmtree(run_dir / "checkpoints" / str(ITERS))
+    for step_dir in (run_dir / "checkpoints").iterdir():
+        if step_dir.name.isdigit():
+            shutil.rmtree(step_dir / "env")
+    resumed = train(
+        smoke_cfg(), env, run_dir=run_dir, progress=False, resume=True,
+        run_config={"task": "point_mass"},
+    )  # fmt: skip
+    assert "no env state" in capsys.readouterr().out
+    assert [h["iteration"] for h in resumed.history] == list(range(21, ITERS + 1))
+    # Fresh envs change the last 10 iterations' data, so the params differ from the unbroken
+    # run's, but the learner (params, optimiser, normaliser) came back: it still clears the
+    # learning test's bar (a fresh learner is far below it after 10 iterations).
+    first = jax.tree.leaves(jax.device_get(resumed.state.params))[0]
+    assert not np.array_equal(first, jax.tree.leaves(final.params)[0])
+    assert resumed.history[-1]["eval/episode_return"] > 25.0
+
+
 class PoisonedPointMass(PointMass):
     """Reward turns NaN from the 40th step of every episode."""
 
