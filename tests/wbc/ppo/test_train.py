@@ -139,7 +139,9 @@ def test_resume_continues_bit_for_bit(smoke_run, env, tmp_path):
     assert resumed.history[-1]["eval/episode_return"] == result.history[-1]["eval/episode_return"]
 
 
-def test_resume_without_env_state_restores_learner_and_resets_envs(smoke_run, env, tmp_path, capsys):
+def test_resume_without_env_state_restores_learner_and_resets_envs(
+    smoke_run, env, tmp_path, capsys
+):
     """A run moved between machines without its (large) `env` items still resumes."""
     result, final, _, _ = smoke_run
     run_dir = tmp_path / "moved"
@@ -185,7 +187,9 @@ def test_nan_guard_stops_and_keeps_last_good_checkpoint(tmp_path):
 
 def test_logger_writes_jsonl_tensorboard_and_progress(tmp_path):
     logger = ppo_train._Logger(tmp_path, total_steps=2048, start_steps=0, progress=True)
-    logger.log(1, 1024, {"train/loss": 0.5, "train/env_steps_per_s": 1e4, "train/episode_return": 3.0})
+    logger.log(
+        1, 1024, {"train/loss": 0.5, "train/env_steps_per_s": 1e4, "train/episode_return": 3.0}
+    )
     logger.log(2, 2048, {"train/loss": 0.25, "train/env_steps_per_s": 2e4})
     logger.close()
     rows = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines()]
