@@ -5,9 +5,19 @@
 #   bash experiments/gpu_benchmarks.sh rest    # bench_skill.py, bench_render.py, bench_env.py
 #   bash experiments/gpu_benchmarks.sh skill render   # any subset, in order
 #
-# Expects the wheels of the GPU machine's missing packages in .whl/ and, for EGL rendering, the
-# glvnd .debs in .gl/ (docs/BENCHMARKS.md says how to fetch both). Each benchmark runs under its
-# own time limit and tees its log to $OUT (default runs/bench), so one that overruns still leaves
+# The GPU machine has no network: bring its missing packages as wheels (Python 3.12, x86_64), in
+# three folders so each call's upload stays under 64 MiB (carry only the ones a stage needs):
+#   .whl/         mujoco==3.17.0 mujoco-mjx==3.17.0 brax==0.14.2 jaxopt ml-collections tensorboardx
+#                 trimesh mediapy tyro rich h5py pyopengl (+ their pure-Python needs)  -- all stages
+#   .whl_anchor/  playground==0.2.0 lxml                                              -- `wbc`
+#   .whl_lerobot/ lerobot==0.6.1 draccus gymnasium termcolor mergedeep toml pyyaml-include
+#                 farama-notifications                                                 -- `skill`
+# fetched with `pip download --no-deps --only-binary=:all: --python-version 3.12 --implementation cp
+# --platform manylinux_2_28_x86_64 --platform manylinux_2_27_x86_64 --platform
+# manylinux_2_17_x86_64 --platform manylinux2014_x86_64 -d <folder> <names>`. For EGL rendering
+# (`render`) also the glvnd .debs in .gl/ (libegl1 libglvnd0 libopengl0 libgl1 libglx0 libgles2, via
+# `apt-get download`). Each benchmark runs under its own time limit (WBC_S, SKILL_S, RENDER_S,
+# ENV_S seconds) and tees its log to $OUT (default runs/bench), so one that overruns still leaves
 # the numbers it printed; JSON results land in $OUT as well.
 set -uo pipefail
 [ $# -gt 0 ] || { echo "usage: gpu_benchmarks.sh wbc|skill|render|env|rest ..." >&2; exit 2; }
