@@ -86,8 +86,12 @@ class BenchConfig:
             raise ValueError("need iters >= 1, warmup >= 0 and at least one batch size")
 
 
+_T0 = time.perf_counter()
+
+
 def _log(*a):
-    print(*a, file=sys.stderr, flush=True)
+    """Progress with elapsed seconds, so a log cut by a time limit shows where the time went."""
+    print(f"[{time.perf_counter() - _T0:6.1f} s]", *a, file=sys.stderr, flush=True)
 
 
 def _stats(times_s: list[float]) -> dict[str, float]:
@@ -181,6 +185,9 @@ def bench_ours(cfg: BenchConfig, partial: dict[str, Any] | None = None) -> dict[
         for b in cfg.batch_sizes:
             _log(f"ours {dtype}: train batch {b}")
             res["train_cached"][str(b)] = _train_cached(act_cfg, spec, params, b, cfg)
+            if partial is not None:
+                _save_partial(partial)
+            _log(f"ours {dtype}: train batch {b} end to end")
             res["train_end_to_end"][str(b)] = _train_e2e(
                 act_cfg, spec, params, backbone, b, size, cfg
             )
@@ -335,6 +342,7 @@ def bench_lerobot(cfg: BenchConfig) -> dict[str, Any]:
         }
 
     res: dict[str, Any] = {"version": lerobot.__version__, "device": device, "params": n_params}
+    _log("lerobot: inference")
     policy.eval()
     batch1 = obs(1)
     with torch.no_grad():
@@ -353,6 +361,7 @@ def bench_lerobot(cfg: BenchConfig) -> dict[str, Any]:
     opt = torch.optim.AdamW(policy.get_optim_params(), lr=1e-5, weight_decay=1e-4)
     res["train"] = {}
     for b in cfg.batch_sizes:
+        _log(f"lerobot: train batch {b}")
         batch = obs(b)
         batch["action"] = torch.randn(b, ours_act.chunk_size, cfg.action_dim, device=device)
         batch["action_is_pad"] = torch.zeros(

@@ -133,6 +133,7 @@ class WholeBodyPolicyController:
             )
         self.env = WholeBodyEnv(task_cfg)
         self.command_cfg = task_cfg.command  # the frame its commands are expressed in
+        self.moves_base = True  # a whole-body policy walks on twist commands
         self.policy = jax.jit(loaded.policy)
         self._robot_model = self.env.mj_model
         self._robot_data = mujoco.MjData(self._robot_model)

@@ -52,6 +52,10 @@ class Phase:
       timeout: [s].
       min_time: [s] the phase lasts at least this long (settling, closing the jaws).
       check: optional (model, data) -> bool; False at the end of this phase triggers a retry.
+      base_tol: [m] the phase also waits until the trunk is this close to the expert's base goal
+        (`ScriptedExpert.base_goal`; the joystick drives it there).
+      ee_speed: [m/s] the operator's hand speed in this phase (None: `ExpertConfig.rate`), e.g.
+        slow for the last centimetres to an object.
     """
 
     name: str
@@ -61,6 +65,52 @@ class Phase:
     timeout: float = 3.0
     min_time: float = 0.0
     check: Callable[[Any, Any], bool] | None = None
+    base_tol: float | None = None
+    ee_speed: float | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class BaseHold:
+    """Station keeping through the joystick: a person nudges it when the robot creeps.
+
+    The expert anchors the base (trunk xy and heading) when it engages and commands a twist
+    proportional to the drift from that anchor, in the trunk's yaw frame, beyond a deadzone. A
+    whole-body policy moves its feet while it pitches or crouches for the arm; without this, the
+    base walks over low targets and puts them outside the workspace the WBC was trained on.
+
+    Attributes:
+      enabled: on for controllers whose base moves (`expert_config_for` turns it on for the
+        learned WBC); the decoupled baseline stands still and ignores twist.
+      gain: [1/s] commanded speed per metre of drift.
+      yaw_gain: [1/s] commanded yaw rate per radian of heading drift.
+      deadzone: [m] drift the operator does not react to.
+      yaw_deadzone: [rad].
+      max_speed: [m/s] cap on the corrective speed.
+      max_yaw_rate: [rad/s].
+    """
+
+    enabled: bool = False
+    gain: float = 1.5
+    yaw_gain: float = 1.5
+    deadzone: float = 0.02
+    yaw_deadzone: float = 0.03
+    max_speed: float = 0.3
+    max_yaw_rate: float = 0.5
+
+    def twist(
+        self, anchor_xy: np.ndarray, anchor_yaw: float, xy: np.ndarray, yaw: float
+    ) -> np.ndarray:
+        """(3,) corrective [vx, vy, yaw rate] in the trunk's yaw frame."""
+        c, s = np.cos(yaw), np.sin(yaw)
+        err = np.array([[c, s], [-s, c]]) @ (np.asarray(anchor_xy) - np.asarray(xy))
+        dist = float(np.linalg.norm(err))
+        speed = min(self.gain * max(dist - self.deadzone, 0.0), self.max_speed)
+        v = err / dist * speed if dist > 0 else np.zeros(2)
+        yaw_err = wrap_angle(anchor_yaw - yaw)
+        w = np.sign(yaw_err) * min(
+            self.yaw_gain * max(abs(yaw_err) - self.yaw_deadzone, 0.0), self.max_yaw_rate
+        )
+        return np.array([v[0], v[1], w])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -75,6 +125,11 @@ class ExpertConfig:
       timing_jitter: relative jitter of phase min-times.
       command: command-frame definition; must match the controller's (`DecoupledController`'s
         `command_cfg`, or the WBC checkpoint's `task.command`).
+      base_hold: joystick station keeping and base positioning (see `BaseHold`).
+      servo_gain: [1/s] the operator's visual servoing: the commanded EE target moves by this
+        times the EE error per second (integral action), so a controller's steady offset is
+        corrected the way a person corrects what they see. 0 commands the target as is.
+      servo_max: [m] bound on that correction.
     """
 
     noise: OperatorNoise = dataclasses.field(default_factory=OperatorNoise)
@@ -85,12 +140,29 @@ class ExpertConfig:
     offset_std: float = 0.004
     timing_jitter: float = 0.2
     command: CommandConfig = dataclasses.field(default_factory=CommandConfig)
+    base_hold: BaseHold = dataclasses.field(default_factory=BaseHold)
+    servo_gain: float = 0.0
+    servo_max: float = 0.08
 
 
 def expert_config_for(controller: object) -> ExpertConfig:
-    """Expert settings whose command frame is `controller`'s (`command_cfg`, e.g. a WBC
-    checkpoint's `task.command`); the default frame for controllers that do not name one."""
-    return ExpertConfig(command=getattr(controller, "command_cfg", None) or CommandConfig())
+    """Expert settings for `controller`: its command frame (`command_cfg`, e.g. a WBC
+    checkpoint's `task.command`; the default frame for controllers that do not name one), and,
+    for controllers whose base moves (`moves_base`, the learned WBC), joystick base control and
+    visual servoing. The decoupled baseline stands still and integrates its own IK error."""
+    moves_base = bool(getattr(controller, "moves_base", False))
+    return ExpertConfig(
+        command=getattr(controller, "command_cfg", None) or CommandConfig(),
+        base_hold=BaseHold(enabled=moves_base),
+        servo_gain=1.0 if moves_base else 0.0,
+    )
+
+
+def base_pose(model, data) -> tuple[np.ndarray, float]:
+    """Trunk (xy (2,), heading [rad]) in the world."""
+    trunk = model.body(robot.TRUNK_BODY).id
+    _, frame_rot = command_frame(data, trunk, CommandConfig())
+    return data.xpos[trunk][:2].copy(), float(np.arctan2(frame_rot[1, 0], frame_rot[0, 0]))
 
 
 def world_to_command(
@@ -138,6 +210,10 @@ class ScriptedExpert:
         """Phase to go back to on a failed check."""
         return 0
 
+    def base_goal(self, xy: np.ndarray, yaw: float) -> tuple[np.ndarray, float]:
+        """Where the joystick holds the base, given the pose at engagement (default: there)."""
+        return xy, yaw
+
     @property
     def phase(self) -> str:
         return self.phases[self._i].name if self._i < len(self.phases) else "done"
@@ -155,6 +231,8 @@ class ScriptedExpert:
             cmd, ee_pos=pos.astype(np.float32), ee_quat=quat.astype(np.float32)
         )
         self.source.set_target(ee_pos=pos, ee_quat=quat, gripper=0.0)
+        self._anchor = self.base_goal(*base_pose(model, data))
+        self._servo, self._t_last = np.zeros(3), 0.0
         self._i, self._t0 = 0, 0.0
         self._enter(0.0)
         return self.source._command
@@ -163,14 +241,29 @@ class ScriptedExpert:
         self._t0 = t
         if self._i < len(self.phases):
             ph = self.phases[self._i]
+            rate = self.cfg.rate
+            if ph.ee_speed is not None:
+                rate = dataclasses.replace(rate, ee_speed=min(ph.ee_speed, rate.ee_speed))
+            self.source.cfg = dataclasses.replace(self.source.cfg, rate=rate)
             self._min = ph.min_time * (1 + self.rng.uniform(-1, 1) * self.cfg.timing_jitter)
 
     def command(self, t: float, model, data) -> Command:
+        dt, self._t_last = max(t - self._t_last, 0.0), t
+        if self.cfg.base_hold.enabled:
+            xy, yaw = base_pose(model, data)
+            self.source.set_target(base_twist=self.cfg.base_hold.twist(*self._anchor, xy, yaw))
         if not self.finished:
             ph = self.phases[self._i]
             if ph.target is not None:
                 pos, rot = ph.target(model, data)
-                cpos, cquat = world_to_command(model, data, pos, rot, self.cfg.command)
+                if self.cfg.servo_gain > 0:
+                    err = np.asarray(pos) - ee_pose(model, data)[0]
+                    servo = self._servo + self.cfg.servo_gain * dt * err
+                    n = float(np.linalg.norm(servo))
+                    self._servo = servo * min(1.0, self.cfg.servo_max / n) if n > 0 else servo
+                cpos, cquat = world_to_command(
+                    model, data, np.asarray(pos) + self._servo, rot, self.cfg.command
+                )
                 self.source.set_target(ee_pos=cpos, ee_quat=cquat)
             if ph.gripper is not None:
                 self.source.set_target(gripper=ph.gripper)
@@ -180,6 +273,9 @@ class ScriptedExpert:
                 reached = (
                     np.linalg.norm(ee_pose(model, data)[0] - ph.target(model, data)[0]) < ph.tol
                 )
+            if ph.base_tol is not None:
+                xy, _ = base_pose(model, data)
+                reached = reached and float(np.linalg.norm(xy - self._anchor[0])) < ph.base_tol
             if elapsed >= self._min and (reached or elapsed > ph.timeout):
                 if (
                     ph.check is not None
@@ -207,17 +303,56 @@ def grasp_yaw(obj) -> float:
     return wrap_angle(2 * yaw) / 2  # the parallel gripper is symmetric under a half turn
 
 
+def oblique(heading: float, pitch: float) -> np.ndarray:
+    """(3, 3) gripper approach axis along `heading` tilted `pitch` [rad] below the horizontal
+    (pi/2 is `top_down(heading)`), jaws closing horizontally."""
+    return axis_angle_to_mat([0, 0, 1], heading) @ axis_angle_to_mat([0, 1, 0], pitch)
+
+
 class PickExpert(ScriptedExpert):
-    """Top-down pick: above, down, close, lift (tabletop and ground grasping)."""
+    """Pick: above (or behind, along the approach axis), in, close, lift.
+
+    `standoff` None is a top-down grasp from where the robot stands (tabletop). With a standoff,
+    the expert first walks the base (joystick) to face the object with the arm base that far from
+    it horizontally, then grasps along the line from the arm base, tilted down: the pointing pose
+    the WBC was trained on, as a teleoperator of the whole-body robot grasps from the floor. A
+    top-down grasp at the floor close to the feet folds the Z1's wrist to its limits instead.
+    """
 
     lift = 0.18
     approach = 0.12
+    standoff: float | None = None
+    final_speed: float | None = None  # [m/s] of the last approach (None: the expert's rate)
+
+    @property
+    def _standoff(self) -> float | None:
+        return self.standoff if self.cfg.base_hold.enabled else None
+
+    def base_goal(self, xy: np.ndarray, yaw: float) -> tuple[np.ndarray, float]:
+        if self._standoff is None:
+            return xy, yaw
+        o = self.variant.obj(self.variant.target)
+        arm_base = np.asarray(xy) + self.cfg.command.frame_forward * np.array(
+            [np.cos(yaw), np.sin(yaw)]
+        )
+        to_obj = np.asarray(o.pos[:2]) - arm_base
+        heading = float(np.arctan2(to_obj[1], to_obj[0]))
+        u = np.array([np.cos(heading), np.sin(heading)])
+        goal = np.asarray(o.pos[:2]) - (self._standoff + self.cfg.command.frame_forward) * u
+        return goal, heading
+
+    def _grasp_rot(self, o, dz: float) -> np.ndarray:
+        if self._standoff is None:
+            return top_down(grasp_yaw(o) + self._yaw_noise)
+        _, heading = self._anchor
+        pitch = float(np.arctan2(self.cfg.command.frame_height - (o.pos[2] + dz), self._standoff))
+        return oblique(heading + self._yaw_noise, pitch)
 
     def pick_phases(self) -> list[Phase]:
         v = self.variant
         o = v.obj(v.target)
         name = o.name
-        R = top_down(grasp_yaw(o) + self.rng.normal(0, 0.05))
+        self._yaw_noise = self.rng.normal(0, 0.05)
         approach = self.approach * self.rng.uniform(0.9, 1.2)
         # Grasp a bit below the top for tall objects, at the centre for flat ones.
         dz = max(o.half_height - 0.02, 0.0) * 0.5
@@ -225,11 +360,18 @@ class PickExpert(ScriptedExpert):
         def obj_pos(m, d):
             return body_pos(m, d, name) + self.offset * np.array([1, 1, 0])
 
+        def pre(m, d):  # back along the approach axis (straight above for top-down)
+            R = self._grasp_rot(o, dz)
+            return obj_pos(m, d) + [0, 0, dz] - R[:, 0] * approach, R
+
+        walk = [Phase("walk", None, gripper=0.0, tol=None, timeout=4.0, base_tol=0.06)]
         return [
-            Phase("above", lambda m, d: (obj_pos(m, d) + [0, 0, approach + dz], R), gripper=0.0, tol=0.02, timeout=4.0),
-            Phase("down", lambda m, d: (obj_pos(m, d) + [0, 0, dz], R), tol=0.012, timeout=3.0, min_time=0.3),
+            *(walk if self._standoff is not None else []),
+            Phase("above", pre, gripper=0.0, tol=0.02, timeout=4.0),
+            Phase("down", lambda m, d: (obj_pos(m, d) + [0, 0, dz], self._grasp_rot(o, dz)), tol=0.012, timeout=3.0, min_time=0.3,
+                  ee_speed=self.final_speed),
             Phase("close", None, gripper=1.0, tol=None, timeout=0.6, min_time=0.6),
-            Phase("lift", lambda m, d, z=None: (self._lift_target(m, d), R), tol=0.03, timeout=3.0,
+            Phase("lift", lambda m, d: (self._lift_target(m, d), self._grasp_rot(o, dz)), tol=0.03, timeout=3.0,
                   check=lambda m, d: held(m, d, name)),
         ]  # fmt: skip
 
@@ -248,6 +390,8 @@ class TabletopExpert(PickExpert):
 
 class GroundExpert(PickExpert):
     lift = 0.25
+    standoff = 0.55
+    final_speed = 0.08
 
     def script(self):
         return [*self.pick_phases(), Phase("hold", None, tol=None, timeout=1.0, min_time=1.0)]
@@ -255,6 +399,8 @@ class GroundExpert(PickExpert):
 
 class TrashExpert(PickExpert):
     lift = 0.3
+    standoff = 0.55
+    final_speed = 0.08
 
     def script(self):
         v = self.variant

@@ -1,0 +1,62 @@
+"""Scripted-expert pieces that need no simulation: joystick station keeping, base positioning,
+and which controllers get them."""
+
+import numpy as np
+import pytest
+
+from envs.scenes import make_scene
+from wbc.controller import DecoupledController
+from wbc.teleop.experts import BaseHold, ExpertConfig, expert_config_for, make_expert
+
+
+def test_base_hold_deadzone_direction_and_cap():
+    hold = BaseHold(enabled=True, gain=1.5, deadzone=0.02, max_speed=0.3)
+    # Inside the deadzone the operator does not touch the joystick.
+    np.testing.assert_allclose(hold.twist(np.array([0.019, 0.0]), 0.0, np.zeros(2), 0.0), 0.0)
+    # Anchor 0.1 m ahead: forward, (0.1 - 0.02) * 1.5 m/s.
+    np.testing.assert_allclose(
+        hold.twist(np.array([0.1, 0.0]), 0.0, np.zeros(2), 0.0), [0.12, 0.0, 0.0], atol=1e-12
+    )
+    # Same world offset, trunk turned to face +y: the anchor is on its right (-y in its frame).
+    tw = hold.twist(np.array([0.1, 0.0]), np.pi / 2, np.zeros(2), np.pi / 2)
+    np.testing.assert_allclose(tw, [0.0, -0.12, 0.0], atol=1e-12)
+    # Far away: capped at max_speed, still pointing at the anchor.
+    tw = hold.twist(np.array([3.0, 4.0]), 0.0, np.zeros(2), 0.0)
+    np.testing.assert_allclose(np.linalg.norm(tw[:2]), 0.3)
+    np.testing.assert_allclose(tw[:2] / 0.3, [0.6, 0.8])
+    # Heading drift: turn back towards the anchor heading, across the +-pi wrap.
+    assert hold.twist(np.zeros(2), 0.2, np.zeros(2), 0.0)[2] > 0
+    assert hold.twist(np.zeros(2), np.pi - 0.1, np.zeros(2), -np.pi + 0.1)[2] < 0
+
+
+class _Walker:
+    moves_base = True
+
+
+def test_expert_config_for_gives_base_control_only_to_controllers_that_walk():
+    decoupled = expert_config_for(DecoupledController())
+    assert not decoupled.base_hold.enabled and decoupled.servo_gain == 0.0
+    walker = expert_config_for(_Walker())
+    assert walker.base_hold.enabled and walker.servo_gain > 0.0
+    assert not ExpertConfig().base_hold.enabled  # the default keeps the base still
+
+
+@pytest.mark.parametrize("task", ["ground_grasp", "trash_pickup"])
+def test_floor_pick_walks_to_its_standoff_only_when_the_base_moves(task):
+    scene = make_scene(task)
+    variant = scene.sample(0, "id")
+    obj = variant.obj(variant.target)
+    walking = make_expert(scene, variant, expert_config_for(_Walker()), seed=0)
+    assert walking.phases[0].name == "walk" and walking.phases[0].base_tol is not None
+    goal, heading = walking.base_goal(np.zeros(2), 0.0)
+    arm_base = goal + walking.cfg.command.frame_forward * np.array(
+        [np.cos(heading), np.sin(heading)]
+    )
+    to_obj = np.asarray(obj.pos[:2]) - arm_base
+    np.testing.assert_allclose(np.linalg.norm(to_obj), walking.standoff, atol=1e-9)
+    np.testing.assert_allclose(np.arctan2(to_obj[1], to_obj[0]), heading, atol=1e-9)  # faces it
+    standing = make_expert(scene, variant, ExpertConfig(), seed=0)
+    assert "walk" not in [p.name for p in standing.phases]
+    xy, yaw = standing.base_goal(np.array([0.1, 0.2]), 0.3)
+    np.testing.assert_allclose(xy, [0.1, 0.2])
+    assert yaw == 0.3
