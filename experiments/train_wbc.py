@@ -40,7 +40,9 @@ class TrainWBCConfig:
     task: TaskConfig = TaskConfig()
     ppo: PPOConfig = PPOConfig()
     run_root: str = "runs/wbc"
-    max_minutes: float | None = None  # stop (after a checkpoint) when the wall clock passes this
+    max_minutes: float | None = (
+        None  # from the start (build + compile included), then checkpoint + stop
+    )
     video: bool = True
     video_seconds: float = 6.0
 
@@ -114,12 +116,14 @@ def get_config(preset: Preset = "default") -> TrainWBCConfig:
     return {"smoke": smoke, "cpu": cpu, "full": full}[preset]()
 
 
-class _StopTraining(Exception):
-    pass
-
-
 def run(cfg: TrainWBCConfig, *, resume: str | None = None, progress: bool = True) -> Path:
-    """Train, then write plots and a video. Returns the run directory."""
+    """Train, then write plots and a video. Returns the run directory.
+
+    `cfg.max_minutes` counts from this call (env build and compile included): the iteration
+    that passes it is checkpointed and ends the run, then plots and the video are written.
+    """
+    t0 = time.time()
+    deadline = None if cfg.max_minutes is None else t0 + cfg.max_minutes * 60
     if resume:
         run_dir = Path(resume)
         saved = json.loads((run_dir / "config.json").read_text())
@@ -136,18 +140,7 @@ def run(cfg: TrainWBCConfig, *, resume: str | None = None, progress: bool = True
         raise ValueError(
             f"mode {cfg.task.mode!r} has no learned part (arm by IK, legs standing): nothing to train"
         )
-    t0 = time.time()
     callbacks = []
-    if cfg.max_minutes is not None:
-        limit = cfg.max_minutes * 60
-
-        def stop_when_out_of_time(it, steps, metrics):
-            if time.time() - t0 > limit and it % cfg.ppo.checkpoint_interval == 0:
-                raise _StopTraining(
-                    f"time budget of {cfg.max_minutes} min reached at iteration {it}"
-                )
-
-        callbacks.append(stop_when_out_of_time)
     if not progress:
 
         def print_line(it, steps, m):
@@ -169,23 +162,21 @@ def run(cfg: TrainWBCConfig, *, resume: str | None = None, progress: bool = True
     print(
         f"run dir: {run_dir}  devices: {jax.devices()}  obs {env.observation_spec}  actions {env.action_size}"
     )
-    try:
-        result = train(
-            cfg.ppo,
-            env,
-            run_dir=run_dir,
-            resume=resume is not None,
-            progress=progress,
-            callbacks=callbacks,
-            randomization_fn=make_randomization_fn(env),
-            run_config=run_config,
-        )
-        policy = make_policy(result.state.params, result.state.normalizer, result.nets)
-    except _StopTraining as e:
-        print(f"stopped: {e}")
-        from wbc.policy import load_wbc
-
-        policy = load_wbc(run_dir).policy
+    result = train(
+        cfg.ppo,
+        env,
+        run_dir=run_dir,
+        resume=resume is not None,
+        progress=progress,
+        callbacks=callbacks,
+        randomization_fn=make_randomization_fn(env),
+        run_config=run_config,
+        deadline=deadline,
+    )
+    done = int(result.state.iteration)
+    if done < cfg.ppo.num_iterations:
+        print(f"stopped: time budget of {cfg.max_minutes} min reached at iteration {done}")
+    policy = make_policy(result.state.params, result.state.normalizer, result.nets)
     summary = {"train_wall_s": time.time() - t0, "run_dir": str(run_dir)}
     plots = report.plot_run(run_dir)
     summary["plots"] = [str(p) for p in plots]

@@ -520,6 +520,7 @@ def train(
     randomization_fn: RandomizationFn | None = None,
     run_config: Mapping[str, Any] | None = None,
     mesh: Mesh | None = None,
+    deadline: float | None = None,
 ) -> TrainResult:
     """Train a PPO policy on `env`, logging and checkpointing into `run_dir`.
 
@@ -534,6 +535,8 @@ def train(
       randomization_fn: domain randomisation for the training envs (see `envs.wrappers`).
       run_config: extra config (e.g. the task's) stored under "run" in `config.json`.
       mesh: 1-D device mesh with axis "env" (default: all devices).
+      deadline: wall-clock time (`time.time()`) at which the run stops early: the iteration
+        that passes it is evaluated (if evaluations are on), checkpointed and logged as the last.
 
     Returns:
       A `TrainResult`.
@@ -641,7 +644,8 @@ def train(
             env_steps = iteration * cfg.batch_size
             metrics["train/iteration_time_s"] = dt
             metrics["train/env_steps_per_s"] = cfg.batch_size / dt
-            last = iteration == cfg.num_iterations
+            out_of_time = deadline is not None and time.time() >= deadline
+            last = iteration == cfg.num_iterations or out_of_time
             if eval_fn is not None and (iteration % cfg.eval_interval == 0 or last):
                 key_eval = jax.random.fold_in(jax.random.PRNGKey(cfg.seed + 1), iteration)
                 eval_metrics = eval_fn(state.params, state.normalizer, key_eval)
@@ -667,6 +671,8 @@ def train(
                 logger.log(iteration, env_steps, metrics)
                 for cb in callbacks:
                     cb(iteration, env_steps, metrics)
+            if out_of_time:
+                break
     finally:
         logger.close()
         ckpt.close()

@@ -7,6 +7,7 @@ resume and the NaN guard each compile one more train step.
 import dataclasses
 import json
 import shutil
+import time
 
 import chex
 import jax
@@ -162,6 +163,15 @@ def test_resume_without_env_state_restores_learner_and_resets_envs(
     first = jax.tree.leaves(jax.device_get(resumed.state.params))[0]
     assert not np.array_equal(first, jax.tree.leaves(final.params)[0])
     assert resumed.history[-1]["eval/episode_return"] > 25.0
+
+
+def test_deadline_checkpoints_the_iteration_that_passes_it_and_stops(env, tmp_path):
+    run_dir = tmp_path / "timed"
+    result = train(
+        smoke_cfg(eval_interval=0), env, run_dir=run_dir, progress=False, deadline=time.time()
+    )
+    assert [h["iteration"] for h in result.history] == [1]
+    assert load_policy(run_dir).step == 1  # not on the every-10 schedule: saved because it stopped
 
 
 class PoisonedPointMass(PointMass):
