@@ -140,10 +140,9 @@ def test_resume_continues_bit_for_bit(smoke_run, env, tmp_path):
     assert resumed.history[-1]["eval/episode_return"] == result.history[-1]["eval/episode_return"]
 
 
-def test_resume_without_env_state_restores_learner_and_resets_envs(
-    smoke_run, env, tmp_path, capsys
-):
-    """A run moved between machines without its (large) `env` items still resumes."""
+def test_resume_without_env_state_and_deadline(smoke_run, env, tmp_path, capsys):
+    """A run moved between machines without its (large) `env` items still resumes; a deadline
+    that has passed stops it after one iteration, which is evaluated and checkpointed."""
     result, final, _, _ = smoke_run
     run_dir = tmp_path / "moved"
     shutil.copytree(result.run_dir, run_dir)
@@ -153,25 +152,16 @@ def test_resume_without_env_state_restores_learner_and_resets_envs(
             shutil.rmtree(step_dir / "env")
     resumed = train(
         smoke_cfg(), env, run_dir=run_dir, progress=False, resume=True,
-        run_config={"task": "point_mass"},
+        run_config={"task": "point_mass"}, deadline=time.time(),
     )  # fmt: skip
     assert "no env state" in capsys.readouterr().out
-    assert [h["iteration"] for h in resumed.history] == list(range(21, ITERS + 1))
-    # Fresh envs change the last 10 iterations' data, so the params differ from the unbroken
-    # run's, but the learner (params, optimiser, normaliser) came back: it still clears the
-    # learning test's bar (a fresh learner is far below it after 10 iterations).
+    assert [h["iteration"] for h in resumed.history] == [21]
+    assert load_policy(run_dir).step == 21  # off the every-10 schedule: saved because it stopped
+    # The learner (params, optimiser, normaliser) came back: one iteration after iteration 20 it
+    # clears the learning test's bar of 25 (a zero policy, like a fresh learner, scores ~5).
     first = jax.tree.leaves(jax.device_get(resumed.state.params))[0]
     assert not np.array_equal(first, jax.tree.leaves(final.params)[0])
     assert resumed.history[-1]["eval/episode_return"] > 25.0
-
-
-def test_deadline_checkpoints_the_iteration_that_passes_it_and_stops(env, tmp_path):
-    run_dir = tmp_path / "timed"
-    result = train(
-        smoke_cfg(eval_interval=0), env, run_dir=run_dir, progress=False, deadline=time.time()
-    )
-    assert [h["iteration"] for h in result.history] == [1]
-    assert load_policy(run_dir).step == 1  # not on the every-10 schedule: saved because it stopped
 
 
 class PoisonedPointMass(PointMass):
