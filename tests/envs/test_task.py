@@ -104,16 +104,16 @@ def test_whole_body_arm_prior_none_is_pure_rl_and_residual_is_bounded(env):
     from envs import robot
 
     pure = WholeBodyEnv(TaskConfig(arm_prior="none"))
-    state = env.reset(jax.random.PRNGKey(0))
-    kin = env._kinematics(env.mjx_model, state.data)
+    # Jitted: MJX run op by op is slow (this test took 148 s eagerly on the 2-core CPU).
+    state = jax.jit(env.reset)(jax.random.PRNGKey(0))
+    kin = jax.jit(env._kinematics)(env.mjx_model, state.data)
     arm_ik = state.info.arm_ik
     zero, one = jnp.zeros(18), jnp.zeros(18).at[12:].set(1.0)
-    t_pure, _ = pure.joint_targets(
-        pure.mjx_model, state.data, kin, state.info.command, arm_ik, zero
-    )
+    targets, pure_targets = jax.jit(env.joint_targets), jax.jit(pure.joint_targets)
+    t_pure, _ = pure_targets(pure.mjx_model, state.data, kin, state.info.command, arm_ik, zero)
     np.testing.assert_allclose(np.asarray(t_pure[12:]), robot.DEFAULT_ARM_POS, atol=1e-6)
-    t0, ik0 = env.joint_targets(env.mjx_model, state.data, kin, state.info.command, arm_ik, zero)
-    t1, ik1 = env.joint_targets(env.mjx_model, state.data, kin, state.info.command, arm_ik, one)
+    t0, ik0 = targets(env.mjx_model, state.data, kin, state.info.command, arm_ik, zero)
+    t1, ik1 = targets(env.mjx_model, state.data, kin, state.info.command, arm_ik, one)
     np.testing.assert_allclose(np.asarray(ik0), np.asarray(ik1))  # residual never winds up the IK
     np.testing.assert_allclose(np.asarray(t0[12:]), np.asarray(ik0), atol=1e-6)
     lo, hi = env._joint_lo[12:], env._joint_hi[12:]
