@@ -40,9 +40,8 @@ class TrainWBCConfig:
     task: TaskConfig = TaskConfig()
     ppo: PPOConfig = PPOConfig()
     run_root: str = "runs/wbc"
-    max_minutes: float | None = (
-        None  # from the start (build + compile included), then checkpoint + stop
-    )
+    # Wall-clock budget from the start (build + compile included); then checkpoint and stop.
+    max_minutes: float | None = None
     video: bool = True
     video_seconds: float = 6.0
 

@@ -28,7 +28,7 @@ from wbc.task import CommandConfig
 from wbc.teleop.mapping import TeleopConfig
 from wbc.teleop.shaping import RateLimits
 from wbc.teleop.sources import OperatorNoise, ScriptedSource
-from wbc.teleop.transforms import axis_angle_to_mat, mat_to_quat, wrap_angle
+from wbc.teleop.transforms import axis_angle_to_mat, mat_to_quat, wrap_angle, yaw_of
 
 TOP_DOWN = axis_angle_to_mat([0, 1, 0], np.pi / 2)  # gripper x axis pointing down
 FORWARD = np.eye(3)
@@ -161,8 +161,7 @@ def expert_config_for(controller: object) -> ExpertConfig:
 def base_pose(model, data) -> tuple[np.ndarray, float]:
     """Trunk (xy (2,), heading [rad]) in the world."""
     trunk = model.body(robot.TRUNK_BODY).id
-    _, frame_rot = command_frame(data, trunk, CommandConfig())
-    return data.xpos[trunk][:2].copy(), float(np.arctan2(frame_rot[1, 0], frame_rot[0, 0]))
+    return data.xpos[trunk][:2].copy(), yaw_of(data.xmat[trunk].reshape(3, 3))
 
 
 def world_to_command(
