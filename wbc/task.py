@@ -57,6 +57,10 @@ class RewardScales:
     tracking_lin_vel: float = 2.5
     tracking_ang_vel: float = 1.2
     tracking_ee_pos: float = 3.0
+    # A narrow kernel on top of the wide one: the wide one (sigma 0.2 m) pays 0.95 at 1 cm and
+    # 0.90 at 2 cm, so cm-level sway costs almost nothing; grasping needs sub-cm (the wbc-v2
+    # policy swayed 2-3 cm laterally at floor targets, and the experts' grasps failed on it).
+    tracking_ee_pos_fine: float = 2.0
     tracking_ee_ori: float = 0.6
     lin_vel_z: float = -1.0
     ang_vel_xy: float = -0.05
@@ -79,6 +83,7 @@ class RewardShape:
     lin_vel_sigma: float = 0.25
     ang_vel_sigma: float = 0.25
     ee_pos_sigma: float = 0.2  # [m] wide enough that a 0.4 m error still has a gradient
+    ee_pos_fine_sigma: float = 0.03  # [m] the narrow kernel: 0.72 at 1 cm, 0.51 at 2 cm
     ee_ori_sigma: float = 0.5  # [rad]
     pitch_weight: float = 0.1
     height_band: tuple[float, float] = (0.25, 0.56)  # [m] free crouch/stretch band of the trunk
@@ -667,6 +672,9 @@ class WholeBodyEnv:
                 cmd.base_twist[2], kin.ang_vel_world[2], sh.ang_vel_sigma
             ),
             "tracking_ee_pos": R.tracking_ee_pos(kin.ee_pos_frame, cmd.ee_pos, sh.ee_pos_sigma),
+            "tracking_ee_pos_fine": R.tracking_ee_pos(
+                kin.ee_pos_frame, cmd.ee_pos, sh.ee_pos_fine_sigma
+            ),
             "tracking_ee_ori": R.tracking_ee_ori(ee_ang, sh.ee_ori_sigma),
             "lin_vel_z": R.lin_vel_z(kin.lin_vel_yaw[2]),
             "ang_vel_xy": R.ang_vel_xy(kin.ang_vel_body[:2]),
