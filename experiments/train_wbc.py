@@ -27,7 +27,13 @@ from wbc import report  # noqa: E402
 from wbc.networks import NetworkConfig  # noqa: E402
 from wbc.ppo.config import PPOConfig, config_from_dict  # noqa: E402
 from wbc.ppo.train import make_policy, train  # noqa: E402
-from wbc.task import Mode, TaskConfig, WholeBodyEnv, make_randomization_fn  # noqa: E402
+from wbc.task import (  # noqa: E402
+    Mode,
+    RewardScales,
+    TaskConfig,
+    WholeBodyEnv,
+    make_randomization_fn,
+)
 
 Preset = Literal["default", "smoke", "cpu", "full"]
 
@@ -206,8 +212,26 @@ class Args:
     seed: int | None = None
     eval_interval: int | None = None  # 0: no periodic evaluation (saves its compile)
     name: str | None = None
+    reward: tuple[str, ...] = ()  # RewardScales overrides NAME=VALUE, e.g. tracking_ee_pos_fine=2
     video: bool = True
     progress: bool = True
+
+
+def override_reward_scales(scales: RewardScales, items: tuple[str, ...]) -> RewardScales:
+    """`scales` with each "NAME=VALUE" of `items` applied; unknown names and bad values raise."""
+    known = {f.name for f in dataclasses.fields(RewardScales)}
+    over = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or name not in known:
+            raise ValueError(
+                f"--reward {item!r}: expected NAME=VALUE with NAME one of {sorted(known)}"
+            )
+        try:
+            over[name] = float(value)
+        except ValueError:
+            raise ValueError(f"--reward {item!r}: {value!r} is not a number") from None
+    return dataclasses.replace(scales, **over)
 
 
 def main(args: Args) -> Path:
@@ -228,6 +252,9 @@ def main(args: Args) -> Path:
         cfg = dataclasses.replace(
             cfg, task=dataclasses.replace(cfg.task, mode=args.mode), name=f"{cfg.name}-{args.mode}"
         )
+    if args.reward:
+        reward = override_reward_scales(cfg.task.reward, args.reward)
+        cfg = dataclasses.replace(cfg, task=dataclasses.replace(cfg.task, reward=reward))
     if args.name:
         cfg = dataclasses.replace(cfg, name=args.name)
     cfg = dataclasses.replace(cfg, max_minutes=args.max_minutes, video=args.video)

@@ -57,10 +57,12 @@ class RewardScales:
     tracking_lin_vel: float = 2.5
     tracking_ang_vel: float = 1.2
     tracking_ee_pos: float = 3.0
-    # A narrow kernel on top of the wide one: the wide one (sigma 0.2 m) pays 0.95 at 1 cm and
-    # 0.90 at 2 cm, so cm-level sway costs almost nothing; grasping needs sub-cm (the wbc-v2
-    # policy swayed 2-3 cm laterally at floor targets, and the experts' grasps failed on it).
-    tracking_ee_pos_fine: float = 2.0
+    # A narrow kernel on top of the wide one (off by default). The wide one (sigma 0.2 m) pays 0.95
+    # at 1 cm and 0.90 at 2 cm, so cm-level sway costs almost nothing, and grasps need sub-cm. At
+    # 2.0 (H100 run wbc-v3, docs/BENCHMARKS.md) it met every grid target and raised scripted floor
+    # grasps from 1/10 to 3/10, but that policy stepped on three legs and drifted 0.4 m in 3 s under
+    # a zero twist at a high target in C MuJoCo, so the shipped checkpoint (wbc-v2) is trained without.
+    tracking_ee_pos_fine: float = 0.0
     tracking_ee_ori: float = 0.6
     lin_vel_z: float = -1.0
     ang_vel_xy: float = -0.05

@@ -275,18 +275,6 @@
     </body>
   </worldbody>
 
-  <contact>
-    <!-- VBC's trunk box and thigh boxes graze at the trunk's top front/rear corners from ~0.45 rad
-         of hip abduction (measured: contacts at trunk-local (0.323, +-0.15, 0.074), < 1 mm deep),
-         well inside the hip range of +-0.75 rad; on the robot the thigh hangs outboard of its hip
-         housing. The graze acted as a hard stop that kept the crouching WBC 3-4 cm above floor
-         targets in the scenes, while the training model (feet-only contacts) never has it. -->
-    <exclude body1="trunk" body2="FR_thigh"/>
-    <exclude body1="trunk" body2="FL_thigh"/>
-    <exclude body1="trunk" body2="RR_thigh"/>
-    <exclude body1="trunk" body2="RL_thigh"/>
-  </contact>
-
   <equality>
     <!-- The two fingers move together (one actuator drives the left one). -->
     <joint joint1="finger_right" joint2="finger_left" polycoef="0 1 0 0 0" solref="0.005 1"/>
