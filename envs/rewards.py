@@ -85,6 +85,15 @@ def stand_still(joint_err: jax.Array, moving: jax.Array) -> jax.Array:
     return jnp.sum(jnp.abs(joint_err), axis=-1) * (1.0 - moving)
 
 
+def feet_off_ground(foot_contact: jax.Array, moving: jax.Array) -> jax.Array:
+    """Number of feet in the air while no motion is commanded; `foot_contact` (..., 4) 0/1.
+
+    Unlike `stand_still` it leaves the posture free (a crouch for a floor target costs nothing)
+    and charges what moves the base: stepping, or holding a foot up as a counterweight.
+    """
+    return jnp.sum(1.0 - foot_contact, axis=-1) * (1.0 - moving)
+
+
 def collisions(penetration: jax.Array) -> jax.Array:
     """Number of body parts in collision; `penetration` (..., K) > 0 where part k collides."""
     return jnp.sum((penetration > 0).astype(jnp.float32), axis=-1)

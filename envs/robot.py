@@ -47,6 +47,21 @@ FOOT_RADIUS = 0.04  # [VBC] foot sphere
 GRIPPER_OPEN = 0.04  # finger travel [m]; 0 = closed
 # Half extents of the trunk collision box [VBC] 0.647 x 0.3 x 0.15.
 TRUNK_HALF_EXTENTS = (0.3235, 0.15, 0.075)
+# The thigh collision box [VBC] 0.35 x 0.05 x 0.08, in the thigh frame (the XML's euler turns its
+# long side along -z): centre (0, 0, -0.175), half extents (0.04, 0.025, 0.175).
+THIGH_HALF_EXTENTS = (0.04, 0.025, 0.175)
+
+
+def thigh_inner_face_points() -> np.ndarray:
+    """(4, 12, 3) points in each thigh's frame (LEGS order) on the upper part of the box face that
+    looks towards the body centre line: where the thigh box meets the trunk box when the hip
+    abducts (C MuJoCo contacts at the trunk's top front corners from ~0.45 rad; with a 3 mm
+    clearance these points flag every such contact step of a logged crouch, and no other step)."""
+    hx, hy, _ = THIGH_HALF_EXTENTS
+    grid = [(x, z) for x in (-hx, 0.0, hx) for z in (0.0, -0.03, -0.06, -0.09)]
+    inner = {leg: hy if leg[1] == "R" else -hy for leg in LEGS}  # right legs: +y is inwards
+    return np.array([[[x, inner[leg], z] for x, z in grid] for leg in LEGS])
+
 
 # Default pose [VBC-cfg] (wrist_rotate 0 for the parallel gripper, see the XML keyframe).
 DEFAULT_LEG_POS = (-0.2, 0.8, -1.5, 0.2, 0.8, -1.5, -0.2, 0.8, -1.5, 0.2, 0.8, -1.5)
@@ -157,6 +172,7 @@ class RobotIndex:
     feet_site: np.ndarray
     feet_geom: np.ndarray
     knee_site: np.ndarray
+    thigh_body: np.ndarray
     arm_probe_site: np.ndarray
     arm_probe_radius: np.ndarray
     ee_site: int
@@ -191,6 +207,7 @@ class RobotIndex:
             feet_site=np.array([model.site(n).id for n in FEET]),
             feet_geom=np.array([model.geom(n).id for n in FEET]),
             knee_site=np.array([model.site(n).id for n in KNEES]),
+            thigh_body=np.array([model.body(f"{leg}_thigh").id for leg in LEGS]),
             arm_probe_site=probes,
             arm_probe_radius=model.site_size[probes, 0].copy(),
             ee_site=model.site(EE_SITE).id,

@@ -73,7 +73,14 @@ class RewardScales:
     joint_limits: float = -5.0
     feet_air_time: float = 1.0
     stand_still: float = -0.3
+    # Feet in the air under a zero twist (off by default). wbc-v3 held a rear foot up and crept
+    # 0.41 m in 3 s at a high EE target; `stand_still` (joint deviation) did not stop it.
+    feet_off_ground: float = 0.0
     collisions: float = -2.0
+    # Thighs touching the trunk box (kinematic check, `thigh_penetration`), per leg. Off by
+    # default: the training model has no self-contacts, and the scenes' full model stops hip
+    # abduction at ~0.45 rad there, a gap that left the shipped WBC 3-4 cm above floor targets.
+    thigh_clearance: float = 0.0
     alive: float = 0.5
     termination: float = -50.0
 
@@ -274,6 +281,7 @@ class Kinematics:
     frame_origin: jax.Array  # (3,) command frame origin (world)
     frame_rot: jax.Array  # (3, 3) command frame -> world (yaw only)
     penetration: jax.Array  # (K,) > 0 where a body part collides
+    thigh_penetration: jax.Array  # (4,) > 0 where a thigh box is within 3 mm of the trunk box
 
 
 class WholeBodyEnv:
@@ -288,6 +296,7 @@ class WholeBodyEnv:
         self._mjx_model = mjx.put_model(mj_model)
         self.idx = robot.RobotIndex.from_model(mj_model)
         idx = self.idx
+        self._thigh_points = robot.thigh_inner_face_points().astype(np.float32)
         self._qpos0 = jnp.asarray(robot.default_qpos(mj_model))
         self._ctrl0 = jnp.asarray(robot.default_ctrl(mj_model))
         self._default_leg = jnp.asarray(robot.DEFAULT_LEG_POS)
@@ -552,6 +561,17 @@ class WholeBodyEnv:
                 jnp.array([0.02 - trunk_low, 0.0 - (probes[-1, 2] - idx.arm_probe_radius[-1])]),
             ]
         )
+        # Thigh inner-face points in the trunk frame, inside the trunk box (plus 3 mm clearance).
+        thigh_rot = data.xmat[idx.thigh_body].reshape(-1, 3, 3)
+        thigh_pts = jnp.einsum("lij,lkj->lki", thigh_rot, self._thigh_points)
+        thigh_local = (thigh_pts + data.xpos[idx.thigh_body][:, None] - base_pos) @ base_rot
+        thigh_penetration = (
+            jnp.max(
+                jnp.min(jnp.asarray(robot.TRUNK_HALF_EXTENTS) - jnp.abs(thigh_local), axis=-1),
+                axis=-1,
+            )
+            + 0.003
+        )
         return Kinematics(
             base_pos=base_pos,
             base_rot=base_rot,
@@ -575,6 +595,7 @@ class WholeBodyEnv:
             frame_origin=frame_origin,
             frame_rot=frame_rot,
             penetration=penetration,
+            thigh_penetration=thigh_penetration,
         )
 
     def _frame(self, kin: Kinematics, parts) -> jax.Array:
@@ -687,7 +708,9 @@ class WholeBodyEnv:
             "joint_limits": R.joint_limits(q, self._joint_lo, self._joint_hi, sh.soft_joint_limit),
             "feet_air_time": R.feet_air_time(air_time, first_contact, sh.air_time_target, moving),
             "stand_still": R.stand_still(kin.leg_q - self._default_leg, moving),
+            "feet_off_ground": R.feet_off_ground(kin.foot_contact, moving),
             "collisions": R.collisions(kin.penetration),
+            "thigh_clearance": R.collisions(kin.thigh_penetration),
             "alive": R.alive(terminated),
             "termination": terminated,
         }

@@ -52,3 +52,10 @@ def test_feet_air_time_rewards_long_swings_only_when_moving():
     assert float(R.feet_air_time(air, first, 0.3, jnp.array(0.0))) == 0.0
     assert float(R.stand_still(jnp.array([0.1, -0.2]), jnp.array(0.0))) == pytest.approx(0.3)
     assert float(R.stand_still(jnp.array([0.1, -0.2]), jnp.array(1.0))) == 0.0
+
+
+def test_feet_off_ground_counts_lifted_feet_only_when_standing():
+    contact = jnp.array([1.0, 1.0, 0.0, 1.0])
+    assert float(R.feet_off_ground(contact, jnp.array(0.0))) == 1.0
+    assert float(R.feet_off_ground(contact, jnp.array(1.0))) == 0.0
+    assert float(R.feet_off_ground(jnp.ones(4), jnp.array(0.0))) == 0.0

@@ -171,3 +171,42 @@ def test_smoke_config_is_short():
     cfg = TaskConfig().smoke()
     assert cfg.episode_length == 100
     assert dataclasses.replace(cfg, mode="decoupled").mode == "decoupled"
+
+
+def test_thigh_clearance_check_agrees_with_mujoco_self_contacts(env):
+    """The kinematic trunk-thigh check (training model: no self-contacts) flags the poses where
+    C MuJoCo's full model has trunk-thigh contacts, and only those legs."""
+    import mujoco
+    from mujoco import mjx
+
+    from envs import robot
+
+    full = robot.load_model("full")
+    full_data = mujoco.MjData(full)
+    idx = env.idx
+    fk = jax.jit(mjx.kinematics)
+    for hip in (0.0, 0.4, 0.5, 0.6):
+        q = np.array(robot.DEFAULT_LEG_POS)
+        q[0], q[3] = -hip, hip  # FR and FL abducted, rear legs at the default
+        qpos = robot.default_qpos(env.mj_model)
+        qpos[idx.leg_qpos] = q
+        qpos[idx.root_qpos + 2] = 1.0  # in the air: only self-contacts
+        full_data.qpos[:] = qpos
+        mujoco.mj_forward(full, full_data)
+        touching = set()
+        for c in full_data.contact[: full_data.ncon]:
+            names = {full.geom(c.geom1).name, full.geom(c.geom2).name}
+            if "trunk_collision" in names:
+                touching |= {leg for leg in robot.LEGS if f"{leg}_thigh_collision" in names}
+        d = fk(env._mjx_model, mjx.make_data(env._mjx_model).replace(qpos=jnp.asarray(qpos)))
+        flagged = {
+            leg
+            for leg, pen in zip(
+                robot.LEGS,
+                np.asarray(env._kinematics(env._mjx_model, d).thigh_penetration),
+                strict=True,
+            )
+            if pen > 0
+        }
+        assert flagged == touching, (hip, flagged, touching)
+        assert touching == (set() if hip < 0.45 else {"FR", "FL"})
