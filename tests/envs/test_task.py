@@ -51,8 +51,9 @@ def test_vmapped_random_rollout_matches_spec_and_stays_finite(env):
     for leaf in jax.tree_util.tree_leaves((state.obs, reward, done, ee_err)):
         assert np.all(np.isfinite(np.asarray(leaf)))
     assert set(f"reward/{k}" for k in reward_term_names()) <= set(state.metrics)
-    # Random actions at 50 Hz should knock some robots over within 4 s: terminations do fire.
-    assert float(done.sum()) >= 0
+    # Full-scale random actions at 50 Hz knock robots over within 4 s: terminations do fire, and
+    # the auto-reset keeps the batch finite afterwards (checked above).
+    assert float(done.sum()) > 0
 
 
 @pytest.mark.parametrize("mode", ["arm_only", "whole_body"])
