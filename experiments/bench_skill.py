@@ -67,6 +67,7 @@ class BenchConfig:
       dtypes: compute dtypes of our policy to time ("float32", "bfloat16").
       lerobot: also time LeRobot's ACT.
       lerobot_device: torch device ("cuda" when available, else "cpu").
+      train: also time training steps (off: inference only, e.g. to compare XLA flags).
     """
 
     json: bool = False
@@ -80,6 +81,7 @@ class BenchConfig:
     dtypes: tuple[Literal["float32", "bfloat16"], ...] = ("float32", "bfloat16")
     lerobot: bool = True
     lerobot_device: str | None = None
+    train: bool = True
 
     def __post_init__(self):
         if self.iters < 1 or self.warmup < 0 or not self.batch_sizes:
@@ -182,7 +184,7 @@ def bench_ours(cfg: BenchConfig, partial: dict[str, Any] | None = None) -> dict[
         if partial is not None:
             partial["ours"] = out
             _save_partial(partial)
-        for b in cfg.batch_sizes:
+        for b in cfg.batch_sizes if cfg.train else ():
             _log(f"ours {dtype}: train batch {b}")
             res["train_cached"][str(b)] = _train_cached(act_cfg, spec, params, b, cfg)
             if partial is not None:
@@ -418,6 +420,8 @@ def main(cfg: BenchConfig) -> dict[str, Any]:
                 le["inference"]["median_ms"] / ours32["inference_device"]["median_ms"]
             )
             for b, r in le["train"].items():
+                if b not in ours32["train_cached"]:
+                    continue  # --no-train
                 ratios[f"train_cached_speedup_fp32_b{b}"] = (
                     ours32["train_cached"][b]["samples_per_s"] / r["samples_per_s"]
                 )
@@ -446,6 +450,7 @@ def parse_args(argv: list[str] | None = None) -> BenchConfig:
     )
     p.add_argument("--no-lerobot", action="store_true", help="skip LeRobot's ACT")
     p.add_argument("--lerobot-device", default=None)
+    p.add_argument("--no-train", action="store_true", help="time inference only")
     a = p.parse_args(argv)
     cfg = BenchConfig(
         json=a.json,
@@ -459,6 +464,7 @@ def parse_args(argv: list[str] | None = None) -> BenchConfig:
         dtypes=tuple(a.dtypes),
         lerobot=not a.no_lerobot,
         lerobot_device=a.lerobot_device,
+        train=not a.no_train,
     )
     if cfg.tiny:
         cfg = dataclasses.replace(
