@@ -50,13 +50,16 @@ TRUNK_HALF_EXTENTS = (0.3235, 0.15, 0.075)
 # The thigh collision box [VBC] 0.35 x 0.05 x 0.08, in the thigh frame (the XML's euler turns its
 # long side along -z): centre (0, 0, -0.175), half extents (0.04, 0.025, 0.175).
 THIGH_HALF_EXTENTS = (0.04, 0.025, 0.175)
+THIGH_CLEARANCE = 0.003  # [m] margin of the kinematic trunk-thigh check (`thigh_inner_face_points`)
 
 
 def thigh_inner_face_points() -> np.ndarray:
     """(4, 12, 3) points in each thigh's frame (LEGS order) on the upper part of the box face that
     looks towards the body centre line: where the thigh box meets the trunk box when the hip
-    abducts (C MuJoCo contacts at the trunk's top front corners from ~0.45 rad; with a 3 mm
-    clearance these points flag every such contact step of a logged crouch, and no other step)."""
+    abducts (C MuJoCo contacts at the trunk's top front corners from ~0.45 rad). With the shipped
+    WBC holding 7 EE targets in a full-collision scene (7 x 150 control steps x 4 legs = 4200
+    leg-steps), points within `THIGH_CLEARANCE` of the trunk box flagged all 999 contact steps and
+    360 of the 3201 steps without contact; with no clearance, 858 contact steps and none without."""
     hx, hy, _ = THIGH_HALF_EXTENTS
     grid = [(x, z) for x in (-hx, 0.0, hx) for z in (0.0, -0.03, -0.06, -0.09)]
     inner = {leg: hy if leg[1] == "R" else -hy for leg in LEGS}  # right legs: +y is inwards

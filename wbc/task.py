@@ -79,7 +79,7 @@ class RewardScales:
     collisions: float = -2.0
     # Thighs touching the trunk box (kinematic check, `thigh_penetration`), per leg. Off by
     # default: the training model has no self-contacts, and the scenes' full model stops hip
-    # abduction at ~0.45 rad there, a gap that left the shipped WBC 3-4 cm above floor targets.
+    # abduction at ~0.45 rad there, a gap that left the shipped WBC 2-4 cm above floor targets.
     thigh_clearance: float = 0.0
     alive: float = 0.5
     termination: float = -50.0
@@ -281,7 +281,17 @@ class Kinematics:
     frame_origin: jax.Array  # (3,) command frame origin (world)
     frame_rot: jax.Array  # (3, 3) command frame -> world (yaw only)
     penetration: jax.Array  # (K,) > 0 where a body part collides
-    thigh_penetration: jax.Array  # (4,) > 0 where a thigh box is within 3 mm of the trunk box
+    thigh_penetration: (
+        jax.Array
+    )  # (4,) > 0 where a thigh is within robot.THIGH_CLEARANCE of the trunk
+
+
+def _depth_in_trunk(points, base_pos, base_rot, inflate) -> jax.Array:
+    """Depth [m] of world `points` (..., 3) inside the trunk collision box grown by `inflate`
+    (a scalar or broadcastable to (..., 3)); > 0 inside. The trunk's pose is `base_pos`, `base_rot`."""
+    local = (points - base_pos) @ base_rot
+    half = jnp.asarray(robot.TRUNK_HALF_EXTENTS) + inflate
+    return jnp.min(half - jnp.abs(local), axis=-1)
 
 
 class WholeBodyEnv:
@@ -544,11 +554,7 @@ class WholeBodyEnv:
         # Collisions with feet-only contacts are detected geometrically: arm probes inside the
         # (inflated) trunk box = self-collision; knees, trunk or gripper at the floor.
         probes = data.site_xpos[idx.arm_probe_site]
-        local = (probes - base_pos) @ base_rot
-        half = (
-            jnp.asarray(robot.TRUNK_HALF_EXTENTS)[None] + jnp.asarray(idx.arm_probe_radius)[:, None]
-        )
-        inside = jnp.min(half - jnp.abs(local), axis=-1)
+        inside = _depth_in_trunk(probes, base_pos, base_rot, idx.arm_probe_radius[:, None])
         knees_z = data.site_xpos[idx.knee_site][:, 2]
         corners = jnp.asarray(
             [[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]
@@ -561,16 +567,12 @@ class WholeBodyEnv:
                 jnp.array([0.02 - trunk_low, 0.0 - (probes[-1, 2] - idx.arm_probe_radius[-1])]),
             ]
         )
-        # Thigh inner-face points in the trunk frame, inside the trunk box (plus 3 mm clearance).
+        # Thigh inner-face points in the world, then their depth in the trunk box + clearance.
         thigh_rot = data.xmat[idx.thigh_body].reshape(-1, 3, 3)
         thigh_pts = jnp.einsum("lij,lkj->lki", thigh_rot, self._thigh_points)
-        thigh_local = (thigh_pts + data.xpos[idx.thigh_body][:, None] - base_pos) @ base_rot
-        thigh_penetration = (
-            jnp.max(
-                jnp.min(jnp.asarray(robot.TRUNK_HALF_EXTENTS) - jnp.abs(thigh_local), axis=-1),
-                axis=-1,
-            )
-            + 0.003
+        thigh_pts = thigh_pts + data.xpos[idx.thigh_body][:, None]
+        thigh_penetration = jnp.max(
+            _depth_in_trunk(thigh_pts, base_pos, base_rot, robot.THIGH_CLEARANCE), axis=-1
         )
         return Kinematics(
             base_pos=base_pos,
