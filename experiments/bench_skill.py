@@ -3,6 +3,10 @@
     python experiments/bench_skill.py --json                # GPU: full B/16 CLIP + LeRobot-sized ACT
     python experiments/bench_skill.py --json --tiny         # CPU smoke: tiny backbone and policy
 
+    # GPU: the speed options, every combination in one process (4 variants), JSON to --out
+    python experiments/bench_skill.py --json --no-lerobot --dtypes bfloat16 --no-train-e2e \
+        --attention-impl einsum cudnn --feature-pool 1 2 --out bench_skill_fast.json
+
 Measures, with random weights (no pretrained weights exist here; speed does not depend on them):
 - inference latency at batch 1, two cameras of `image_size`^2: the whole jitted step (uint8
   images -> resize -> frozen CLIP B/16 MaskCLIP map -> cross-attention map -> ACT -> denormalised
@@ -14,13 +18,29 @@ Measures, with random weights (no pretrained weights exist here; speed does not 
   same state / action sizes, chunk and cameras: `predict_action_chunk` at batch 1 and a full
   AdamW step (forward, backward, clip, step) at each batch size. Skipped, with the reason, when
   `lerobot` (0.6.1) or torchvision cannot be imported.
-Prints one JSON line and writes `$OUT/bench_skill.json` when `$OUT` is set.
+
+Speed options (`ACTConfig.attention_impl`, `ACTConfig.feature_pool`): every combination of
+`--attention-impl` x `--feature-pool` x `--dtypes` is one variant. The baseline (einsum, pool 1)
+keeps its old key `ours[<dtype>]`; the others are `ours["<dtype>/<impl>/pool<p>"]`. Each entry
+records its `variant`, the full `act_config`, its `image_tokens`, and for a non-einsum impl an
+`inference_check`: the largest difference of its action chunk from the einsum variant's of the
+same dtype and pool (same params and inputs), the on-card numerical check. A failing variant or
+measurement records its error and traceback, and the run goes on. A variant's attention impl also
+runs the CLIP image tower's attention (`ClipVision.attention_impl`) unless
+`--encoder-attention-impl` fixes it.
+The fused impls ("xla", "cudnn") have no attention-weight dropout: their training runs use
+`attention_dropout=0` (recorded), unless `--attention-dropout` sets it for every variant. "cudnn"
+needs bfloat16 (float32 combinations are skipped, with the reason) and an NVIDIA GPU (on another
+backend the script stops at once with an error: use "xla" for CPU smoke runs).
+Prints one JSON line and writes `$OUT/bench_skill.json` when `$OUT` is set, and `--out` if given
+(partial results as they come: `$OUT/bench_skill.partial.json`, `<out>.partial.json`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import statistics
 import sys
@@ -37,7 +57,7 @@ from skills.act.backbone import load_backbone
 from skills.act.config import ACTConfig, ACTSpec
 from skills.act.features import make_feature_fn
 from skills.act.loss import ACTBatch
-from skills.act.model import PolicyInputs, init_act, make_act
+from skills.act.model import PolicyInputs, init_act, make_act, token_grid
 from skills.act.policy import SkillObservation, SkillPolicy
 from skills.act.train import (
     TrainArrays,
@@ -49,6 +69,10 @@ from skills.act.train import (
 )
 from skills.data import NormStats
 from skills.encoders import EncoderConfig
+from skills.encoders.api import ImageEncoder
+from skills.encoders.clip import ClipVision
+
+ATTENTION_IMPLS = ("einsum", "xla", "cudnn")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,6 +92,14 @@ class BenchConfig:
       lerobot: also time LeRobot's ACT.
       lerobot_device: torch device ("cuda" when available, else "cpu").
       train: also time training steps (off: inference only, e.g. to compare XLA flags).
+      train_e2e: also time end-to-end training (backbone forward in the step).
+      attention_impls: `ACTConfig.attention_impl` values to time ("einsum", "xla", "cudnn").
+      feature_pools: `ACTConfig.feature_pool` values to time.
+      encoder_attention_impl: the CLIP image tower's attention impl for every variant; None: the
+        variant's own.
+      attention_dropout: `ACTConfig.attention_dropout` for every variant; None: the config's
+        default for "einsum" (= dropout, 0.1) and 0.0 for the fused impls.
+      out: also write the final JSON here (and partial results to `<out>.partial.json`).
     """
 
     json: bool = False
@@ -82,10 +114,44 @@ class BenchConfig:
     lerobot: bool = True
     lerobot_device: str | None = None
     train: bool = True
+    train_e2e: bool = True
+    attention_impls: tuple[str, ...] = ("einsum",)
+    feature_pools: tuple[int, ...] = (1,)
+    encoder_attention_impl: str | None = None
+    attention_dropout: float | None = None
+    out: str | None = None
 
     def __post_init__(self):
         if self.iters < 1 or self.warmup < 0 or not self.batch_sizes:
             raise ValueError("need iters >= 1, warmup >= 0 and at least one batch size")
+        impls = (*self.attention_impls, self.encoder_attention_impl or "einsum")
+        if not self.attention_impls or any(i not in ATTENTION_IMPLS for i in impls):
+            raise ValueError(f"attention impls must be among {ATTENTION_IMPLS}, got {impls}")
+        if not self.feature_pools or min(self.feature_pools) < 1:
+            raise ValueError(f"feature pools must be >= 1, got {self.feature_pools}")
+        fused = [i for i in self.attention_impls if i != "einsum"]
+        if fused and self.train and self.attention_dropout:
+            raise ValueError(
+                f"attention impls {fused} have no attention-weight dropout: training them needs "
+                f"--attention-dropout 0 (got {self.attention_dropout}); leave it unset to use 0 "
+                "for the fused impls and the config's default for einsum"
+            )
+
+    def variants(self) -> list[tuple[str, str, int]]:
+        """(dtype, attention_impl, feature_pool) of every variant, baseline first per dtype."""
+        return [
+            (dt, impl, p)
+            for dt in self.dtypes
+            for impl in self.attention_impls
+            for p in self.feature_pools
+        ]
+
+
+def variant_name(dtype: str, impl: str, pool: int) -> str:
+    """`ours` key of a variant: the dtype alone for the baseline (einsum, pool 1), as before."""
+    if (impl, pool) == ("einsum", 1):
+        return dtype
+    return f"{dtype}/{impl}/pool{pool}"
 
 
 _T0 = time.perf_counter()
@@ -128,12 +194,44 @@ def _random_stats(dim: int) -> NormStats:
     return NormStats(mean=np.zeros(dim), std=np.ones(dim), min=-np.ones(dim), max=np.ones(dim))
 
 
-def _save_partial(result: dict[str, Any]) -> None:
+def _write_json(path: Path, result: dict[str, Any]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(result) + "\n")
+
+
+def _save_partial(result: dict[str, Any], out: str | None = None) -> None:
     """Write what is measured so far (a run cut off by a time limit keeps it)."""
     if os.environ.get("OUT"):
-        path = Path(os.environ["OUT"]) / "bench_skill.partial.json"
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(result) + "\n")
+        _write_json(Path(os.environ["OUT"]) / "bench_skill.partial.json", result)
+    if out:
+        _write_json(Path(out).with_suffix(".partial.json"), result)
+
+
+@dataclasses.dataclass(frozen=True)
+class _ImageEncoderWithAttention(ImageEncoder):
+    """An `ImageEncoder` whose CLIP image tower runs `ClipVision.attention_impl` = `attention_impl`.
+
+    `EncoderConfig` has no attention option (yet), so the benchmark sets the module field here;
+    params, features and the fingerprint are those of the plain encoder.
+    """
+
+    attention_impl: str = "einsum"
+
+    def _module(self) -> Any:
+        module = super()._module()
+        if isinstance(module, ClipVision):
+            return module.clone(attention_impl=self.attention_impl)
+        return module
+
+
+def _variant_config(base: ACTConfig, cfg: BenchConfig, dtype: str, impl: str, pool: int):
+    """The variant's ACTConfig: fused impls train with attention_dropout 0 unless it is set."""
+    drop = cfg.attention_dropout
+    if drop is None and impl != "einsum":
+        drop = 0.0
+    return dataclasses.replace(
+        base, dtype=dtype, attention_impl=impl, feature_pool=pool, attention_dropout=drop
+    )
 
 
 def bench_ours(cfg: BenchConfig, partial: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -156,46 +254,99 @@ def bench_ours(cfg: BenchConfig, partial: dict[str, Any] | None = None) -> dict[
         "params_backbone": n_backbone,
     }
 
-    for dtype in cfg.dtypes:
-        act_cfg = dataclasses.replace(base_act, dtype=dtype)
-        model = make_act(act_cfg, spec)
-        params = init_act(model, jax.random.key(0))
-        out["params_policy"] = sum(x.size for x in jax.tree.leaves(params))
-        policy = SkillPolicy(
-            act_cfg=act_cfg, spec=spec, params=params, norm_stats=stats, backbone=backbone
-        )
-        text = jnp.asarray(backbone.text_embeddings(["red ball"]))
-        infer = policy._infer  # the policy's own compiled step, timed without host transfers
-        dev_images = tuple(jax.device_put(im) for im in images)
-        dev_qpos = jax.device_put(qpos)
-        _log(f"ours {dtype}: inference")
-        obs = SkillObservation({"head": images[0], "wrist": images[1]}, qpos)
-        args = (params, backbone.params, dev_images, dev_qpos, text)
-        res = {
-            "inference_device": _time_calls(
-                lambda infer=infer, args=args: infer(*args), cfg.iters, cfg.warmup
-            ),
-            "inference_from_numpy": _time_calls(
-                lambda policy=policy, obs=obs: policy(obs, ["red ball"]), cfg.iters, cfg.warmup
-            ),
-        }
-        res["train_cached"], res["train_end_to_end"] = {}, {}
-        out[dtype] = res
+    def save():
         if partial is not None:
             partial["ours"] = out
-            _save_partial(partial)
-        for b in cfg.batch_sizes if cfg.train else ():
-            _log(f"ours {dtype}: train batch {b}")
-            res["train_cached"][str(b)] = _train_cached(act_cfg, spec, params, b, cfg)
-            if partial is not None:
-                _save_partial(partial)
-            _log(f"ours {dtype}: train batch {b} end to end")
-            res["train_end_to_end"][str(b)] = _train_e2e(
-                act_cfg, spec, params, backbone, b, size, cfg
+            _save_partial(partial, cfg.out)
+
+    refs: dict[tuple[str, int], tuple[str, np.ndarray]] = {}  # einsum chunk per (dtype, pool)
+    for dtype, impl, pool in cfg.variants():
+        name = variant_name(dtype, impl, pool)
+        enc_impl = cfg.encoder_attention_impl or impl
+        res: dict[str, Any] = {
+            "variant": {
+                "dtype": dtype,
+                "attention_impl": impl,
+                "encoder_attention_impl": enc_impl,
+                "feature_pool": pool,
+            }
+        }
+        out[name] = res
+        if "cudnn" in (impl, enc_impl) and dtype != "bfloat16":
+            _log(f"ours {name}: skipped (cudnn needs bfloat16)")
+            res["skipped"] = "attention_impl 'cudnn' needs bfloat16"
+            save()
+            continue
+        act_cfg = _variant_config(base_act, cfg, dtype, impl, pool)
+        res["act_config"] = act_cfg.to_json()
+        res["image_tokens"] = len(act_cfg.cameras) * math.prod(token_grid(act_cfg, spec))
+        var_backbone = backbone
+        if enc_impl != "einsum":
+            encoder = _ImageEncoderWithAttention(backbone.cfg, attention_impl=enc_impl)
+            var_backbone = dataclasses.replace(backbone, encoder=encoder)
+        _log(f"ours {name}: inference")
+        try:  # one failing variant (e.g. a cuDNN limit) must not cost the others' numbers
+            model = make_act(act_cfg, spec)
+            params = init_act(model, jax.random.key(0))
+            out["params_policy"] = sum(x.size for x in jax.tree.leaves(params))
+            policy = SkillPolicy(
+                act_cfg=act_cfg, spec=spec, params=params, norm_stats=stats, backbone=var_backbone
             )
-            if partial is not None:
-                _save_partial(partial)
+            text = jnp.asarray(backbone.text_embeddings(["red ball"]))
+            infer = policy._infer  # the policy's own compiled step, timed without host transfers
+            dev_images = tuple(jax.device_put(im) for im in images)
+            dev_qpos = jax.device_put(qpos)
+            obs = SkillObservation({"head": images[0], "wrist": images[1]}, qpos)
+            args = (params, backbone.params, dev_images, dev_qpos, text)
+            res["inference_device"] = _time_calls(
+                lambda infer=infer, args=args: infer(*args), cfg.iters, cfg.warmup
+            )
+            res["inference_from_numpy"] = _time_calls(
+                lambda policy=policy, obs=obs: policy(obs, ["red ball"]), cfg.iters, cfg.warmup
+            )
+            chunk = np.asarray(infer(*args)[0], np.float32)  # (k, A), same params and inputs
+        except Exception as e:
+            res["error"] = _error(e)
+            _log(f"ours {name}: failed: {res['error']['error']}")
+            save()
+            continue
+        if (impl, enc_impl) == ("einsum", "einsum"):
+            refs[(dtype, pool)] = (name, chunk)
+        elif (dtype, pool) in refs:  # the numerical check of the other impls, on this card
+            ref_name, ref = refs[(dtype, pool)]
+            res["inference_check"] = {
+                "vs": ref_name,
+                "max_abs_diff": float(np.abs(chunk - ref).max()),
+                "max_abs": float(np.abs(ref).max()),
+            }
+        res["train_cached"], res["train_end_to_end"] = {}, {}
+        save()
+        for b in cfg.batch_sizes if cfg.train else ():
+            _log(f"ours {name}: train batch {b}")
+            res["train_cached"][str(b)] = _guarded(_train_cached, act_cfg, spec, params, b, cfg)
+            save()
+            if not cfg.train_e2e:
+                continue
+            _log(f"ours {name}: train batch {b} end to end")
+            res["train_end_to_end"][str(b)] = _guarded(
+                _train_e2e, act_cfg, spec, params, var_backbone, b, size, cfg
+            )
+            save()
     return out
+
+
+def _error(e: Exception) -> dict[str, str]:
+    return {"error": f"{type(e).__name__}: {e}"[:2000], "traceback": traceback.format_exc()[-3000:]}
+
+
+def _guarded(fn, *args) -> dict[str, Any]:
+    """`fn(*args)`, or its error (recorded, and logged) instead of ending the run."""
+    try:
+        return fn(*args)
+    except Exception as e:
+        err = _error(e)
+        _log(f"failed: {err['error'][:300]}")
+        return err
 
 
 def _train_cached(act_cfg, spec, params, batch: int, cfg: BenchConfig) -> dict[str, float]:
@@ -390,6 +541,13 @@ def bench_lerobot(cfg: BenchConfig) -> dict[str, Any]:
 
 
 def main(cfg: BenchConfig) -> dict[str, Any]:
+    if "cudnn" in (*cfg.attention_impls, cfg.encoder_attention_impl) and (
+        jax.default_backend() != "gpu"
+    ):
+        raise SystemExit(
+            f"--attention-impl cudnn needs an NVIDIA GPU (cuDNN fused attention); the backend "
+            f"here is {jax.default_backend()!r}. Use --attention-impl xla (same math) on CPU."
+        )
     device = jax.devices()[0]
     result: dict[str, Any] = {
         "bench": "skill",
@@ -400,6 +558,7 @@ def main(cfg: BenchConfig) -> dict[str, Any]:
         "action_dim": cfg.action_dim,
         "cameras": 2,
         "iters": cfg.iters,
+        "bench_config": dataclasses.asdict(cfg),
     }
     if cfg.lerobot:  # first: it compiles nothing, so a time limit never costs its numbers
         try:
@@ -409,27 +568,37 @@ def main(cfg: BenchConfig) -> dict[str, Any]:
                 "error": f"{type(e).__name__}: {e}",
                 "traceback": traceback.format_exc()[-2000:],
             }
-        _save_partial(result)
+        _save_partial(result, cfg.out)
     result["ours"] = bench_ours(cfg, result)
     le = result.get("lerobot", {})
     if "inference" in le:
         ours32 = result["ours"].get("float32", {})
         ratios = {}
-        if ours32:
-            ratios["inference_speedup_fp32"] = (
-                le["inference"]["median_ms"] / ours32["inference_device"]["median_ms"]
-            )
-            for b, r in le["train"].items():
-                if b not in ours32["train_cached"]:
-                    continue  # --no-train
-                ratios[f"train_cached_speedup_fp32_b{b}"] = (
-                    ours32["train_cached"][b]["samples_per_s"] / r["samples_per_s"]
-                )
-                ratios[f"train_e2e_speedup_fp32_b{b}"] = (
-                    ours32["train_end_to_end"][b]["samples_per_s"] / r["samples_per_s"]
-                )
+        if "inference_device" in ours32:
+            ratios = {
+                k.replace("speedup", "speedup_fp32"): v for k, v in _ratios(ours32, le).items()
+            }
         result["ratios"] = ratios
+        result["ratios_by_variant"] = {
+            name: _ratios(res, le)
+            for name, res in result["ours"].items()
+            if isinstance(res, dict) and "inference_device" in res
+        }
     return result
+
+
+def _ratios(ours: dict[str, Any], le: dict[str, Any]) -> dict[str, float]:
+    """Our speed over LeRobot's (same card): inference latency, training samples/s per batch."""
+    ratios = {
+        "inference_speedup": le["inference"]["median_ms"] / ours["inference_device"]["median_ms"]
+    }
+    for b, r in le["train"].items():
+        for kind, key in (("cached", "train_cached"), ("e2e", "train_end_to_end")):
+            if "samples_per_s" in ours[key].get(b, {}):  # absent: --no-train(-e2e), or failed
+                ratios[f"train_{kind}_speedup_b{b}"] = (
+                    ours[key][b]["samples_per_s"] / r["samples_per_s"]
+                )
+    return ratios
 
 
 def parse_args(argv: list[str] | None = None) -> BenchConfig:
@@ -451,6 +620,36 @@ def parse_args(argv: list[str] | None = None) -> BenchConfig:
     p.add_argument("--no-lerobot", action="store_true", help="skip LeRobot's ACT")
     p.add_argument("--lerobot-device", default=None)
     p.add_argument("--no-train", action="store_true", help="time inference only")
+    p.add_argument(
+        "--no-train-e2e", action="store_true", help="skip end-to-end training (backbone in step)"
+    )
+    p.add_argument(
+        "--attention-impl",
+        nargs="+",
+        default=list(BenchConfig.attention_impls),
+        choices=ATTENTION_IMPLS,
+        help="ACTConfig.attention_impl value(s) to time (cudnn: GPU + bfloat16 only)",
+    )
+    p.add_argument(
+        "--feature-pool",
+        type=int,
+        nargs="+",
+        default=list(BenchConfig.feature_pools),
+        help="ACTConfig.feature_pool value(s) to time (2: 14x14 -> 7x7 image tokens)",
+    )
+    p.add_argument(
+        "--encoder-attention-impl",
+        default=None,
+        choices=ATTENTION_IMPLS,
+        help="CLIP image tower attention for every variant (default: the variant's)",
+    )
+    p.add_argument(
+        "--attention-dropout",
+        type=float,
+        default=None,
+        help="ACTConfig.attention_dropout for every variant (default: 0 for fused impls)",
+    )
+    p.add_argument("--out", default=None, help="also write the final JSON to this path")
     a = p.parse_args(argv)
     cfg = BenchConfig(
         json=a.json,
@@ -465,6 +664,12 @@ def parse_args(argv: list[str] | None = None) -> BenchConfig:
         lerobot=not a.no_lerobot,
         lerobot_device=a.lerobot_device,
         train=not a.no_train,
+        train_e2e=not a.no_train_e2e,
+        attention_impls=tuple(a.attention_impl),
+        feature_pools=tuple(a.feature_pool),
+        encoder_attention_impl=a.encoder_attention_impl,
+        attention_dropout=a.attention_dropout,
+        out=a.out,
     )
     if cfg.tiny:
         cfg = dataclasses.replace(
@@ -481,8 +686,8 @@ if __name__ == "__main__":
     result = main(cfg)
     line = json.dumps(result)
     print(line if cfg.json else json.dumps(result, indent=1))
-    if os.environ.get("OUT"):
-        path = Path(os.environ["OUT"]) / "bench_skill.json"
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(line + "\n")
+    paths = [Path(os.environ["OUT"]) / "bench_skill.json"] if os.environ.get("OUT") else []
+    paths += [Path(cfg.out)] if cfg.out else []
+    for path in paths:
+        _write_json(path, result)
         _log(f"wrote {path}")

@@ -47,6 +47,26 @@ class ACTConfig:
       end_tau: end-probability threshold of the deployment end detector.
       end_window: consecutive predictions above `end_tau` that stop the skill.
       dtype: compute dtype of the policy ("float32" or "bfloat16"; params stay float32).
+      attention_impl: how every attention layer's softmax(q k^T / sqrt(d)) v runs (the params are
+        the same, so a checkpoint runs under any choice):
+        "einsum" (default): flax's `dot_product_attention`, with dropout on the weights;
+        "xla": `jax.nn.dot_product_attention(implementation="xla")`, the same math with float32
+          logits and softmax (equal to "einsum" within float32 rounding);
+        "cudnn": the same call with `implementation="cudnn"`, cuDNN's fused flash attention:
+          NVIDIA GPU and dtype "bfloat16" only; a key-padding mask (the CVAE encoder's) becomes
+          a bias, so training then needs an even 2 + chunk_size (a cuDNN limit).
+        "xla" and "cudnn" have no dropout on attention weights: training with them needs
+        `attention_dropout=0` (an error at the first traced train step otherwise); inference
+        (train=False) runs with any dropout setting.
+      attention_dropout: dropout on attention weights; None (default) takes `dropout`, as
+        LeRobot's ACT does. Set 0.0 to train with a fused `attention_impl` (residual and FFN
+        dropout keep `dropout`).
+      feature_pool: p, average-pool each camera's (h, w) feature map over non-overlapping p x p
+        windows before it becomes transformer tokens: 14 x 14 -> 7 x 7 with 2 (4x fewer image
+        tokens). The cross-attention map is computed on the full-resolution features and then
+        pooled the same way (the mean of per-patch cosines, still in [-1, 1]), not computed on
+        pooled features. Image positions are sized to the pooled grid. h and w must be
+        multiples of p. 1 (default): no pooling, the original model.
     """
 
     chunk_size: int = 100
@@ -74,6 +94,9 @@ class ACTConfig:
     end_tau: float = 0.8
     end_window: int = 10
     dtype: Literal["float32", "bfloat16"] = "float32"
+    attention_impl: Literal["einsum", "xla", "cudnn"] = "einsum"
+    attention_dropout: float | None = None
+    feature_pool: int = 1
 
     def __post_init__(self):
         def need(ok: bool, msg: str):
@@ -130,6 +153,23 @@ class ACTConfig:
             self.dtype in ("float32", "bfloat16"),
             f"dtype must be float32/bfloat16, got {self.dtype!r}",
         )
+        need(
+            self.attention_impl in ("einsum", "xla", "cudnn"),
+            f"attention_impl must be 'einsum', 'xla' or 'cudnn', got {self.attention_impl!r}",
+        )
+        need(
+            self.attention_impl != "cudnn" or self.dtype == "bfloat16",
+            f"attention_impl='cudnn' needs dtype='bfloat16' (cuDNN's fused attention has no "
+            f"{self.dtype} kernel), got dtype={self.dtype!r}; use attention_impl='xla' for float32",
+        )
+        need(
+            self.attention_dropout is None or 0.0 <= self.attention_dropout < 1.0,
+            f"attention_dropout must be None or in [0, 1), got {self.attention_dropout}",
+        )
+        need(
+            isinstance(self.feature_pool, int) and self.feature_pool >= 1,
+            f"feature_pool must be an int >= 1, got {self.feature_pool!r}",
+        )
 
     @classmethod
     def smoke(cls, **overrides: Any) -> ACTConfig:
@@ -150,6 +190,11 @@ class ACTConfig:
         )
         base.update(overrides)
         return cls(**base)
+
+    @property
+    def attention_dropout_rate(self) -> float:
+        """Dropout on attention weights: `attention_dropout`, or `dropout` when that is None."""
+        return self.dropout if self.attention_dropout is None else self.attention_dropout
 
     def to_json(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -16,6 +16,12 @@ The cross-attention map (text-image cosine, `cross_attention.py`) enters as its 
 summed with the feature projection. That is the same function as concatenating the map to the
 features before one 1x1 conv (a linear map of a concatenation is the sum of linear maps); keeping it
 separate lets the map be dropped out on its own and probed (`aux["map"]`).
+
+Two speed options leave the default model unchanged (`ACTConfig` documents them):
+`attention_impl` routes every attention layer through `jax.nn.dot_product_attention` ("xla", or
+cuDNN's fused kernel with "cudnn") as flax's `attention_fn`, with the same params; `feature_pool`
+average-pools each camera's map (and its cross-attention map) before tokenisation, so the encoder
+sees p^2 times fewer image tokens.
 """
 
 from __future__ import annotations
@@ -32,6 +38,7 @@ from flax import struct
 
 from skills.act.config import ACTConfig, ACTSpec
 from skills.act.cross_attention import cross_attention_map
+from skills.encoders.layers import dot_product_attention
 
 _xavier = nn.initializers.xavier_uniform()
 
@@ -101,16 +108,66 @@ class _FFN(nn.Module):
         return nn.Dense(self.cfg.d_model, kernel_init=_xavier, dtype=dt, name="linear2")(x)
 
 
+def _jax_attention(
+    query: jax.Array,
+    key: jax.Array,
+    value: jax.Array,
+    mask: jax.Array | None = None,
+    dropout_rate: float = 0.0,
+    deterministic: bool = True,
+    *,
+    impl: str,
+) -> jax.Array:
+    """flax `attention_fn` over `jax.nn.dot_product_attention`: q (B, T, N, H), k, v (B, S, N, H).
+
+    Flax names the arguments it passes (it drops those absent from this signature), and asks
+    for dropout only when `dropout_rate > 0` and not deterministic: that is the conflict.
+    """
+    if dropout_rate > 0.0 and not deterministic:
+        raise ValueError(
+            f"ACTConfig.attention_impl={impl!r} has no dropout on attention weights "
+            f"(jax.nn.dot_product_attention), but training asks for attention dropout "
+            f"{dropout_rate} (attention_dropout=None takes `dropout`). Set attention_dropout=0.0 "
+            "(residual and FFN dropout keep `dropout`), or use attention_impl='einsum'"
+        )
+    return dot_product_attention(query, key, value, impl=impl, mask=mask)
+
+
 def _attention(cfg: ACTConfig, name: str) -> nn.MultiHeadDotProductAttention:
+    fused = {}
+    if cfg.attention_impl != "einsum":
+        fused["attention_fn"] = functools.partial(_jax_attention, impl=cfg.attention_impl)
     return nn.MultiHeadDotProductAttention(
         num_heads=cfg.n_heads,
         qkv_features=cfg.d_model,
         out_features=cfg.d_model,
-        dropout_rate=cfg.dropout,
+        dropout_rate=cfg.attention_dropout_rate,
         kernel_init=_xavier,
         dtype=jnp.dtype(cfg.dtype),
         name=name,
+        **fused,
     )
+
+
+def token_grid(cfg: ACTConfig, spec: ACTSpec) -> tuple[int, int]:
+    """(h / p, w / p): each camera's image-token grid after `cfg.feature_pool` = p.
+
+    Raises:
+      ValueError: when p does not divide the backbone grid.
+    """
+    (h, w), p = spec.grid, cfg.feature_pool
+    if h % p or w % p:
+        raise ValueError(
+            f"feature_pool={p} must divide the backbone's feature grid {spec.grid} (h and w)"
+        )
+    return h // p, w // p
+
+
+def _avg_pool(x: jax.Array, p: int) -> jax.Array:
+    """(..., h, w, C) -> (..., h / p, w / p, C): float32 means over non-overlapping p x p windows."""
+    *lead, h, w, c = x.shape
+    x = x.astype(jnp.float32).reshape(*lead, h // p, p, w // p, p, c)
+    return x.mean(axis=(-4, -2))
 
 
 class EncoderLayer(nn.Module):
@@ -205,7 +262,8 @@ class ACT(nn.Module):
 
         Returns:
           (ACTOutput, aux) with aux = {"mu", "log_sigma_x2": (B, latent) or None,
-          "map": (B, n_cam, h, w, N) cross-attention map or None}.
+          "map": (B, n_cam, h / p, w / p, N) cross-attention map as the policy sees it (pooled by
+          p = `cfg.feature_pool`, before map dropout), or None}.
         """
         cfg, spec = self.cfg, self.spec
         dt = jnp.dtype(cfg.dtype)
@@ -221,6 +279,8 @@ class ACT(nn.Module):
                 f"state has shape {inputs.state.shape}, expected ({b}, {spec.state_dim})"
             )
         state = inputs.state.astype(dt)
+        p = cfg.feature_pool
+        gh, gw = token_grid(cfg, spec)
 
         # ---- CVAE encoder -----------------------------------------------------------------------
         mu = log_sigma_x2 = None
@@ -254,8 +314,10 @@ class ACT(nn.Module):
             latent = jnp.zeros((b, cfg.latent_dim), jnp.float32)
 
         # ---- image tokens -----------------------------------------------------------------------
-        feats = inputs.features.astype(dt)
-        img = nn.Dense(d, dtype=dt, name="img_proj")(feats)  # (B, n_cam, h, w, d): the 1x1 conv
+        feats = inputs.features  # (B, n_cam, h, w, C)
+        if p > 1:
+            feats = _avg_pool(feats, p)  # (B, n_cam, gh, gw, C)
+        img = nn.Dense(d, dtype=dt, name="img_proj")(feats.astype(dt))  # (B, n_cam, gh, gw, d)
         attn_map = None
         if cfg.cross_attention:
             if inputs.text_emb is None:
@@ -268,20 +330,22 @@ class ACT(nn.Module):
                     f"(B, n_texts={cfg.n_texts}, {spec.text_dim})"
                 )
             attn_map = cross_attention_map(inputs.features, inputs.text_emb)  # (B, n_cam, h, w, N)
+            if p > 1:
+                attn_map = _avg_pool(attn_map, p)  # (B, n_cam, gh, gw, N)
             dropped = nn.Dropout(cfg.map_dropout)(attn_map, deterministic=not train)
             img = img + nn.Dense(d, use_bias=False, dtype=dt, name="map_proj")(dropped.astype(dt))
         if cfg.image_pos_embedding == "sinusoidal":
-            img_pos = jnp.asarray(sinusoidal_2d(h, w, d), dt)[None]  # (1, h, w, d)
-            img_pos = jnp.broadcast_to(img_pos, (n_cam, h, w, d))
+            img_pos = jnp.asarray(sinusoidal_2d(gh, gw, d), dt)[None]  # (1, gh, gw, d)
+            img_pos = jnp.broadcast_to(img_pos, (n_cam, gh, gw, d))
         else:
-            img_pos = self.param("img_pos", nn.initializers.normal(0.02), (n_cam, h, w, d)).astype(
-                dt
-            )
+            img_pos = self.param(
+                "img_pos", nn.initializers.normal(0.02), (n_cam, gh, gw, d)
+            ).astype(dt)
         if cfg.camera_embedding:
             cam = self.param("camera_embed", nn.initializers.normal(0.02), (n_cam, 1, 1, d))
             img_pos = img_pos + cam.astype(dt)
-        img = img.reshape(b, n_cam * h * w, d)
-        img_pos = img_pos.reshape(1, n_cam * h * w, d)
+        img = img.reshape(b, n_cam * gh * gw, d)
+        img_pos = img_pos.reshape(1, n_cam * gh * gw, d)
 
         # ---- transformer encoder ----------------------------------------------------------------
         tokens = jnp.concatenate(
@@ -291,9 +355,9 @@ class ACT(nn.Module):
                 img,
             ],
             axis=1,
-        )  # (B, 2 + n_cam h w, d)
+        )  # (B, 2 + n_cam gh gw, d)
         pos_1d = self.param("pos_1d", nn.initializers.normal(1.0), (2, d)).astype(dt)
-        pos = jnp.concatenate([pos_1d[None], img_pos], axis=1)  # (1, 2 + n_cam h w, d)
+        pos = jnp.concatenate([pos_1d[None], img_pos], axis=1)  # (1, 2 + n_cam gh gw, d)
         for i in range(cfg.n_encoder_layers):
             tokens = EncoderLayer(cfg, name=f"encoder_{i}")(tokens, pos, train=train)
         if cfg.pre_norm:
@@ -319,6 +383,7 @@ def make_act(cfg: ACTConfig, spec: ACTSpec) -> ACT:
             f"{spec.feature_dim} and text_dim={spec.text_dim}; use a CLIP backbone or turn "
             "cross_attention off"
         )
+    token_grid(cfg, spec)
     return ACT(cfg, spec)
 
 
@@ -340,13 +405,14 @@ def init_act(model: ACT, key: jax.Array):
 @functools.lru_cache(maxsize=32)
 def _jitted_init(cfg: ACTConfig, spec: ACTSpec):
     # One compiled init per (config, spec): re-initialising the same policy (sweeps, tests,
-    # resumed runs) does not compile again.
+    # resumed runs) does not compile again. The dummy inputs are made inside `init`: built here,
+    # under a caller's trace (`jax.eval_shape(lambda k: init_act(...))`), the cache kept tracers.
     model = ACT(cfg, spec)
-    inputs = dummy_inputs(cfg, spec)
-    actions = jnp.zeros((1, cfg.chunk_size, spec.action_dim))
 
     @jax.jit
     def init(key):
+        inputs = dummy_inputs(cfg, spec)
+        actions = jnp.zeros((1, cfg.chunk_size, spec.action_dim))
         key_p, key_l, key_d = jax.random.split(key, 3)
         rngs = {"params": key_p, "latent": key_l, "dropout": key_d}
         return model.init(rngs, inputs, actions, train=True)["params"]

@@ -95,10 +95,13 @@ class ClipVision(nn.Module):
     Attributes:
       spec: sizes.
       dtype: compute dtype (params stay float32).
+      attention_impl: how the blocks' attention core runs, "einsum" | "xla" | "cudnn"
+        (`layers.AttentionImpl`; same params). The MaskCLIP last block has no q-k attention.
     """
 
     spec: ClipSpec
     dtype: Any = jnp.float32
+    attention_impl: str = "einsum"
 
     def setup(self):
         s = self.spec
@@ -120,7 +123,14 @@ class ClipVision(nn.Module):
         )
         self.ln_pre = nn.LayerNorm(epsilon=s.ln_eps, dtype=self.dtype)
         self.transformer = Transformer(
-            s.width, s.layers, s.heads, 4 * s.width, s.act, s.ln_eps, dtype=self.dtype
+            s.width,
+            s.layers,
+            s.heads,
+            4 * s.width,
+            s.act,
+            s.ln_eps,
+            dtype=self.dtype,
+            attention_impl=self.attention_impl,
         )
         self.ln_post = nn.LayerNorm(epsilon=s.ln_eps, dtype=self.dtype)
         self.proj = self.param("proj", nn.initializers.normal(scale), (s.width, s.embed_dim))

@@ -1,15 +1,24 @@
-"""Pre-norm transformer layers shared by the CLIP and DINOv2 towers.
+"""Pre-norm transformer layers shared by the CLIP and DINOv2 towers, and the attention kernels.
 
 Attention keeps separate `q`, `k`, `v`, `out` projections (the converters split fused `in_proj` /
 `qkv` weights) so the MaskCLIP value path (`Block.value_path`) can reuse `v` and `out` without
 query-key attention.
+
+How the softmax(q k^T / sqrt(d)) v core runs is a choice (`AttentionImpl`), shared with the ACT
+policy (`ACTConfig.attention_impl`); the params are the same for every choice:
+- "einsum": the explicit einsum / softmax / einsum of each module (the parity-tested default);
+- "xla": `jax.nn.dot_product_attention(implementation="xla")`, the same math with float32
+  logits and softmax (equal to "einsum" within float32 rounding; in bfloat16 it rounds less);
+- "cudnn": `jax.nn.dot_product_attention(implementation="cudnn")`, cuDNN's fused (flash)
+  attention. NVIDIA GPUs only, bfloat16 / float16 compute only, and no dropout on the weights;
+  `check_attention_impl` and `dot_product_attention` raise clear errors otherwise.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Literal
 
 import flax.linen as nn
 import jax
@@ -39,6 +48,79 @@ def activation(name: str) -> Callable[[jax.Array], jax.Array]:
     return ACTIVATIONS[name]
 
 
+AttentionImpl = Literal["einsum", "xla", "cudnn"]
+ATTENTION_IMPLS: tuple[str, ...] = ("einsum", "xla", "cudnn")
+_CUDNN_DTYPES = (jnp.dtype(jnp.bfloat16), jnp.dtype(jnp.float16))
+
+
+def check_attention_impl(impl: str, dtype: Any = None, *, owner: str = "attention_impl") -> None:
+    """Raises ValueError for an unknown `impl`, or for "cudnn" with a `dtype` it has no kernel for.
+
+    Args:
+      impl: one of `ATTENTION_IMPLS`.
+      dtype: compute dtype of q, k, v (None: not checked).
+      owner: how the option is named in the message (e.g. "ACTConfig.attention_impl").
+    """
+    if impl not in ATTENTION_IMPLS:
+        raise ValueError(f"{owner}={impl!r} unknown; expected one of {ATTENTION_IMPLS}")
+    if impl == "cudnn" and dtype is not None and jnp.dtype(dtype) not in _CUDNN_DTYPES:
+        raise ValueError(
+            f"{owner}='cudnn' needs bfloat16 or float16 compute (cuDNN's fused attention has no "
+            f"{jnp.dtype(dtype).name} kernel); use dtype bfloat16, or {owner}='xla' for the "
+            "same math in any dtype"
+        )
+
+
+def dot_product_attention(
+    query: jax.Array,
+    key: jax.Array,
+    value: jax.Array,
+    *,
+    impl: str,
+    bias: jax.Array | None = None,
+    mask: jax.Array | None = None,
+) -> jax.Array:
+    """`jax.nn.dot_product_attention` with `implementation=impl` ("xla" or "cudnn"), scale 1/sqrt(H).
+
+    Args:
+      query: (B, T, N, H).
+      key, value: (B, S, N, H), same dtype as `query`.
+      impl: "xla" or "cudnn" (see the module docstring; "einsum" lives in the modules).
+      bias: additive logits bias broadcastable to (B, N, T, S), or None.
+      mask: bool, True = attend, broadcastable to (B, N, T, S), or None. cuDNN takes a mask as
+        a large negative bias, so in training it then needs even T and S (a cuDNN limit), and
+        bias and mask are broadcast here to full (T, S) (cuDNN does not broadcast those axes).
+
+    Returns:
+      (B, T, N, H) in the dtype of `query`.
+
+    Raises:
+      ValueError: for "cudnn" when the default backend is not a GPU, or a dtype cuDNN lacks.
+    """
+    if impl not in ("xla", "cudnn"):
+        raise ValueError(f"dot_product_attention runs impl 'xla' or 'cudnn', got {impl!r}")
+    if impl == "cudnn":
+        if jax.default_backend() != "gpu":
+            raise ValueError(
+                "attention_impl='cudnn' runs cuDNN's fused attention, which needs an NVIDIA GPU; "
+                f"the default backend here is {jax.default_backend()!r}. Use attention_impl='xla' "
+                "(the same math through XLA) or 'einsum'"
+            )
+        check_attention_impl(impl, query.dtype)
+        t, s = query.shape[1], key.shape[1]
+        bias = None if bias is None else _broadcast_ts(bias, t, s)
+        mask = None if mask is None else _broadcast_ts(mask, t, s)
+    return jax.nn.dot_product_attention(
+        query, key, value, bias=bias, mask=mask, implementation=impl
+    )
+
+
+def _broadcast_ts(x: jax.Array, t: int, s: int) -> jax.Array:
+    """A bias or mask broadcastable to (B, N, T, S) as (B or 1, N or 1, T, S)."""
+    x = x.reshape((1,) * (4 - x.ndim) + x.shape)
+    return jnp.broadcast_to(x, (*x.shape[:2], t, s))
+
+
 def causal_mask(length: int) -> jax.Array:
     """(L, L) additive mask: 0 on and below the diagonal, -inf above (CLIP text tower)."""
     allowed = jnp.tril(jnp.ones((length, length), dtype=bool))
@@ -46,15 +128,24 @@ def causal_mask(length: int) -> jax.Array:
 
 
 class Attention(nn.Module):
-    """Multi-head self-attention with separate q/k/v/out projections (all with bias)."""
+    """Multi-head self-attention with separate q/k/v/out projections (all with bias).
+
+    Attributes:
+      width: token width W.
+      heads: attention heads.
+      dtype: compute dtype.
+      attention_impl: how the attention core runs (`AttentionImpl`; params do not depend on it).
+    """
 
     width: int
     heads: int
     dtype: Any = jnp.float32
+    attention_impl: str = "einsum"
 
     def setup(self):
         if self.width % self.heads:
             raise ValueError(f"width {self.width} is not divisible by heads {self.heads}")
+        check_attention_impl(self.attention_impl, self.dtype)
         self.q = nn.Dense(self.width, dtype=self.dtype)
         self.k = nn.Dense(self.width, dtype=self.dtype)
         self.v = nn.Dense(self.width, dtype=self.dtype)
@@ -69,6 +160,10 @@ class Attention(nn.Module):
             return y.reshape(b, length, self.heads, head_dim)  # (B, L, H, Dh)
 
         q, k, v = split(self.q(x)), split(self.k(x)), split(self.v(x))
+        if self.attention_impl != "einsum":
+            bias = None if mask is None else mask[None, None]  # (1, 1, L, L)
+            y = dot_product_attention(q, k, v, impl=self.attention_impl, bias=bias)
+            return self.out(y.reshape(b, length, self.width))
         logits = jnp.einsum("blhd,bmhd->bhlm", q, k).astype(jnp.float32)  # (B, H, L, L)
         logits = logits / math.sqrt(head_dim)
         if mask is not None:
@@ -109,6 +204,7 @@ class Block(nn.Module):
       ln_eps: LayerNorm epsilon (CLIP 1e-5, DINOv2 1e-6).
       layerscale: learned per-channel residual scales `ls1`, `ls2` (DINOv2).
       dtype: compute dtype (params stay float32; LayerNorm statistics and softmax in float32).
+      attention_impl: how the attention core runs (`AttentionImpl`).
     """
 
     width: int
@@ -118,10 +214,11 @@ class Block(nn.Module):
     ln_eps: float = 1e-5
     layerscale: bool = False
     dtype: Any = jnp.float32
+    attention_impl: str = "einsum"
 
     def setup(self):
         self.ln1 = nn.LayerNorm(epsilon=self.ln_eps, dtype=self.dtype)
-        self.attn = Attention(self.width, self.heads, self.dtype)
+        self.attn = Attention(self.width, self.heads, self.dtype, self.attention_impl)
         self.ln2 = nn.LayerNorm(epsilon=self.ln_eps, dtype=self.dtype)
         self.mlp = Mlp(self.mlp_dim, self.width, self.act, self.dtype)
         if self.layerscale:
@@ -157,7 +254,7 @@ class Block(nn.Module):
 
 
 class Transformer(nn.Module):
-    """A stack of `Block`s named `blocks_0 ... blocks_{n-1}`."""
+    """A stack of `Block`s named `blocks_0 ... blocks_{n-1}` (fields as in `Block`)."""
 
     width: int
     layers: int
@@ -167,6 +264,7 @@ class Transformer(nn.Module):
     ln_eps: float = 1e-5
     layerscale: bool = False
     dtype: Any = jnp.float32
+    attention_impl: str = "einsum"
 
     def setup(self):
         self.blocks = [
@@ -178,6 +276,7 @@ class Transformer(nn.Module):
                 self.ln_eps,
                 self.layerscale,
                 self.dtype,
+                self.attention_impl,
             )
             for _ in range(self.layers)
         ]
