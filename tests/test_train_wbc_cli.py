@@ -8,8 +8,8 @@ from wbc.task import RewardScales
 
 def test_reward_overrides_apply_and_reject_bad_items():
     base = RewardScales()
-    out = override_reward_scales(base, ("tracking_ee_pos_fine=2.0", "alive=-1"))
-    assert out.tracking_ee_pos_fine == 2.0 and out.alive == -1.0
+    out = override_reward_scales(base, ("tracking_ee_pos_fine=1.5", "alive=-1"))
+    assert out.tracking_ee_pos_fine == 1.5 and out.alive == -1.0
     assert out.tracking_lin_vel == base.tracking_lin_vel
     assert override_reward_scales(base, ()) == base
     with pytest.raises(ValueError, match="NAME one of"):

@@ -57,12 +57,12 @@ class RewardScales:
     tracking_lin_vel: float = 2.5
     tracking_ang_vel: float = 1.2
     tracking_ee_pos: float = 3.0
-    # A narrow kernel on top of the wide one (off by default). The wide one (sigma 0.2 m) pays 0.95
-    # at 1 cm and 0.90 at 2 cm, so cm-level sway costs almost nothing, and grasps need sub-cm. At
-    # 2.0 (H100 run wbc-v3, docs/BENCHMARKS.md) it met every grid target and raised scripted floor
-    # grasps from 1/10 to 3/10, but that policy stepped on three legs and drifted 0.4 m in 3 s under
-    # a zero twist at a high target in C MuJoCo, so the shipped checkpoint (wbc-v2) is trained without.
-    tracking_ee_pos_fine: float = 0.0
+    # A narrow kernel on top of the wide one. The wide one (sigma 0.2 m) pays 0.95 at 1 cm and 0.90
+    # at 2 cm, so cm-level sway costs almost nothing, and grasps need sub-cm. Alone (H100 run wbc-v3)
+    # it met every grid target but stepped on three legs under a zero twist; with `feet_off_ground`
+    # and `thigh_clearance` below (H100 run wbc-v4, the shipped checkpoint, docs/BENCHMARKS.md) the
+    # robot stands still and scripted floor grasps rose from 0-1/10 (wbc-v2, all three off) to 5/10.
+    tracking_ee_pos_fine: float = 2.0
     tracking_ee_ori: float = 0.6
     lin_vel_z: float = -1.0
     ang_vel_xy: float = -0.05
@@ -73,14 +73,14 @@ class RewardScales:
     joint_limits: float = -5.0
     feet_air_time: float = 1.0
     stand_still: float = -0.3
-    # Feet in the air under a zero twist (off by default). wbc-v3 held a rear foot up and crept
-    # 0.41 m in 3 s at a high EE target; `stand_still` (joint deviation) did not stop it.
-    feet_off_ground: float = 0.0
+    # Feet in the air under a zero twist. wbc-v3 (without it) held a rear foot up and crept 0.41 m
+    # in 3 s at a high EE target; `stand_still` (joint deviation) did not stop it.
+    feet_off_ground: float = -1.0
     collisions: float = -2.0
-    # Thighs touching the trunk box (kinematic check, `thigh_penetration`), per leg. Off by
-    # default: the training model has no self-contacts, and the scenes' full model stops hip
-    # abduction at ~0.45 rad there, a gap that left the shipped WBC 2-4 cm above floor targets.
-    thigh_clearance: float = 0.0
+    # Thighs touching the trunk box (kinematic check, `thigh_penetration`), per leg: the training
+    # model has no self-contacts, and the scenes' full model stops hip abduction at ~0.45 rad
+    # there, a gap that left wbc-v2 (trained without this term) 2-4 cm above floor targets.
+    thigh_clearance: float = -2.0
     alive: float = 0.5
     termination: float = -50.0
 
