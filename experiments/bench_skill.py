@@ -5,7 +5,8 @@
 
     # GPU: the speed options, every combination in one process (4 variants), JSON to --out
     python experiments/bench_skill.py --json --no-lerobot --dtypes bfloat16 --no-train-e2e \
-        --attention-impl einsum cudnn --feature-pool 1 2 --out bench_skill_fast.json
+        --encoder-dtype bfloat16 --attention-impl einsum cudnn --feature-pool 1 2 \
+        --attention-dropout 0 --out bench_skill_fast.json
 
 Measures, with random weights (no pretrained weights exist here; speed does not depend on them):
 - inference latency at batch 1, two cameras of `image_size`^2: the whole jitted step (uint8
@@ -26,8 +27,10 @@ records its `variant`, the full `act_config`, its `image_tokens`, and for a non-
 `inference_check`: the largest difference of its action chunk from the einsum variant's of the
 same dtype and pool (same params and inputs), the on-card numerical check. A failing variant or
 measurement records its error and traceback, and the run goes on. A variant's attention impl also
-runs the CLIP image tower's attention (`ClipVision.attention_impl`) unless
-`--encoder-attention-impl` fixes it.
+runs the CLIP image tower's attention (`EncoderConfig.attention_impl`) where the tower's dtype
+allows it, unless `--encoder-attention-impl` fixes it. `--dtypes` is the policy's dtype; the
+tower's is `--encoder-dtype` (default float32, as in the earlier figures: their "bfloat16" rows
+ran a float32 CLIP tower).
 The fused impls ("xla", "cudnn") have no attention-weight dropout: their training runs use
 `attention_dropout=0` (recorded), unless `--attention-dropout` sets it for every variant. "cudnn"
 needs bfloat16 (float32 combinations are skipped, with the reason) and an NVIDIA GPU (on another
@@ -70,7 +73,6 @@ from skills.act.train import (
 from skills.data import NormStats
 from skills.encoders import EncoderConfig
 from skills.encoders.api import ImageEncoder
-from skills.encoders.clip import ClipVision
 
 ATTENTION_IMPLS = ("einsum", "xla", "cudnn")
 
@@ -95,8 +97,12 @@ class BenchConfig:
       train_e2e: also time end-to-end training (backbone forward in the step).
       attention_impls: `ACTConfig.attention_impl` values to time ("einsum", "xla", "cudnn").
       feature_pools: `ACTConfig.feature_pool` values to time.
+      encoder_dtype: compute dtype of the frozen CLIP image tower (`EncoderConfig.dtype`) for
+        every variant. "float32" (default) is what the earlier figures used, also for the
+        bfloat16 policy rows.
       encoder_attention_impl: the CLIP image tower's attention impl for every variant; None: the
-        variant's own.
+        variant's own where the encoder dtype allows it ("cudnn" needs a bfloat16 encoder),
+        else "einsum". Each entry records the impl it ran.
       attention_dropout: `ACTConfig.attention_dropout` for every variant; None: the config's
         default for "einsum" (= dropout, 0.1) and 0.0 for the fused impls.
       out: also write the final JSON here (and partial results to `<out>.partial.json`).
@@ -117,6 +123,7 @@ class BenchConfig:
     train_e2e: bool = True
     attention_impls: tuple[str, ...] = ("einsum",)
     feature_pools: tuple[int, ...] = (1,)
+    encoder_dtype: Literal["float32", "bfloat16"] = "float32"
     encoder_attention_impl: str | None = None
     attention_dropout: float | None = None
     out: str | None = None
@@ -127,6 +134,10 @@ class BenchConfig:
         impls = (*self.attention_impls, self.encoder_attention_impl or "einsum")
         if not self.attention_impls or any(i not in ATTENTION_IMPLS for i in impls):
             raise ValueError(f"attention impls must be among {ATTENTION_IMPLS}, got {impls}")
+        if self.encoder_dtype not in ("float32", "bfloat16"):
+            raise ValueError(f"encoder dtype must be float32/bfloat16, got {self.encoder_dtype!r}")
+        if self.encoder_attention_impl == "cudnn" and self.encoder_dtype != "bfloat16":
+            raise ValueError("--encoder-attention-impl cudnn needs --encoder-dtype bfloat16")
         if not self.feature_pools or min(self.feature_pools) < 1:
             raise ValueError(f"feature pools must be >= 1, got {self.feature_pools}")
         fused = [i for i in self.attention_impls if i != "einsum"]
@@ -185,9 +196,12 @@ def _time_calls(fn, iters: int, warmup: int) -> dict[str, float]:
 
 def _configs(cfg: BenchConfig) -> tuple[EncoderConfig, ACTConfig, int]:
     if cfg.tiny:
-        enc = EncoderConfig.smoke("clip")
+        enc = dataclasses.replace(EncoderConfig.smoke("clip"), dtype=cfg.encoder_dtype)
         return enc, ACTConfig.smoke(chunk_size=16, n_action_steps=16), enc.image_size
-    return EncoderConfig.default("clip", cfg.image_size), ACTConfig(), cfg.image_size
+    enc = dataclasses.replace(
+        EncoderConfig.default("clip", cfg.image_size), dtype=cfg.encoder_dtype
+    )
+    return enc, ACTConfig(), cfg.image_size
 
 
 def _random_stats(dim: int) -> NormStats:
@@ -205,23 +219,6 @@ def _save_partial(result: dict[str, Any], out: str | None = None) -> None:
         _write_json(Path(os.environ["OUT"]) / "bench_skill.partial.json", result)
     if out:
         _write_json(Path(out).with_suffix(".partial.json"), result)
-
-
-@dataclasses.dataclass(frozen=True)
-class _ImageEncoderWithAttention(ImageEncoder):
-    """An `ImageEncoder` whose CLIP image tower runs `ClipVision.attention_impl` = `attention_impl`.
-
-    `EncoderConfig` has no attention option (yet), so the benchmark sets the module field here;
-    params, features and the fingerprint are those of the plain encoder.
-    """
-
-    attention_impl: str = "einsum"
-
-    def _module(self) -> Any:
-        module = super()._module()
-        if isinstance(module, ClipVision):
-            return module.clone(attention_impl=self.attention_impl)
-        return module
 
 
 def _variant_config(base: ACTConfig, cfg: BenchConfig, dtype: str, impl: str, pool: int):
@@ -263,10 +260,13 @@ def bench_ours(cfg: BenchConfig, partial: dict[str, Any] | None = None) -> dict[
     for dtype, impl, pool in cfg.variants():
         name = variant_name(dtype, impl, pool)
         enc_impl = cfg.encoder_attention_impl or impl
+        if enc_impl == "cudnn" and cfg.encoder_dtype != "bfloat16":
+            enc_impl = "einsum"  # cuDNN has no float32 kernel; the policy still runs `impl`
         res: dict[str, Any] = {
             "variant": {
                 "dtype": dtype,
                 "attention_impl": impl,
+                "encoder_dtype": cfg.encoder_dtype,
                 "encoder_attention_impl": enc_impl,
                 "feature_pool": pool,
             }
@@ -282,7 +282,7 @@ def bench_ours(cfg: BenchConfig, partial: dict[str, Any] | None = None) -> dict[
         res["image_tokens"] = len(act_cfg.cameras) * math.prod(token_grid(act_cfg, spec))
         var_backbone = backbone
         if enc_impl != "einsum":
-            encoder = _ImageEncoderWithAttention(backbone.cfg, attention_impl=enc_impl)
+            encoder = ImageEncoder(dataclasses.replace(backbone.cfg, attention_impl=enc_impl))
             var_backbone = dataclasses.replace(backbone, encoder=encoder)
         _log(f"ours {name}: inference")
         try:  # one failing variant (e.g. a cuDNN limit) must not cost the others' numbers
@@ -638,6 +638,12 @@ def parse_args(argv: list[str] | None = None) -> BenchConfig:
         help="ACTConfig.feature_pool value(s) to time (2: 14x14 -> 7x7 image tokens)",
     )
     p.add_argument(
+        "--encoder-dtype",
+        default=BenchConfig.encoder_dtype,
+        choices=["float32", "bfloat16"],
+        help="CLIP image tower compute dtype for every variant (float32: as the earlier figures)",
+    )
+    p.add_argument(
         "--encoder-attention-impl",
         default=None,
         choices=ATTENTION_IMPLS,
@@ -667,6 +673,7 @@ def parse_args(argv: list[str] | None = None) -> BenchConfig:
         train_e2e=not a.no_train_e2e,
         attention_impls=tuple(a.attention_impl),
         feature_pools=tuple(a.feature_pool),
+        encoder_dtype=a.encoder_dtype,
         encoder_attention_impl=a.encoder_attention_impl,
         attention_dropout=a.attention_dropout,
         out=a.out,

@@ -81,10 +81,15 @@ class FeatureCache:
 def cache_key(
     encoder_cfg: dict[str, Any], fingerprint: str, dataset_fp: str, cameras: Sequence[str]
 ) -> tuple[str, dict[str, Any]]:
-    """(folder name, its parts) of a cache entry."""
+    """(folder name, its parts) of a cache entry.
+
+    The encoder's `attention_impl` is left out: every impl computes the same features from the
+    same params, so a cache built with one serves the others (and keys from before it existed
+    stay valid).
+    """
     parts = {
         "version": CACHE_VERSION,
-        "encoder": dict(encoder_cfg),
+        "encoder": {k: v for k, v in encoder_cfg.items() if k != "attention_impl"},
         "weights": fingerprint,
         "dataset": dataset_fp,
         "cameras": list(cameras),

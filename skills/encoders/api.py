@@ -30,6 +30,7 @@ from skills.encoders import checkpoints, convert
 from skills.encoders.clip import CLIP_MEAN, CLIP_STD, CLIP_VARIANTS, ClipSpec, ClipText, ClipVision
 from skills.encoders.clip import clip_logits as _clip_logits
 from skills.encoders.dinov2 import DINOV2_VARIANTS, Dinov2, Dinov2Spec
+from skills.encoders.layers import check_attention_impl
 from skills.encoders.resnet import RESNET_VARIANTS, ResNet, ResNetSpec, resnet_grid
 from skills.encoders.tokenizer import default_tokenizer
 from skills.types import Params
@@ -63,6 +64,10 @@ class EncoderConfig:
       dtype: image-tower compute dtype, "float32" (parity-tested) or "bfloat16" (faster on GPU;
         params stay float32, LayerNorm statistics and softmax run in float32, output is float32).
         The text tower always runs in float32.
+      attention_impl: how the ViT image towers' (CLIP, DINOv2) attention runs: "einsum"
+        (default, parity-tested), "xla" or "cudnn" (fused, GPU and bfloat16 only); see
+        `skills.encoders.layers`. The params and the math are the same, so it is not part of
+        the feature-cache key. ResNet ignores it.
     """
 
     backbone: str = "clip"
@@ -70,6 +75,7 @@ class EncoderConfig:
     image_size: int = 224
     clip_act: str = "quick_gelu"
     dtype: str = "float32"
+    attention_impl: str = "einsum"
 
     def __post_init__(self):
         if self.backbone not in VARIANTS:
@@ -93,6 +99,7 @@ class EncoderConfig:
             raise ValueError(f"clip_act {self.clip_act!r} unknown; expected {CLIP_ACTIVATIONS}")
         if self.dtype not in COMPUTE_DTYPES:
             raise ValueError(f"dtype {self.dtype!r} unknown; expected one of {COMPUTE_DTYPES}")
+        check_attention_impl(self.attention_impl, self.dtype, owner="EncoderConfig.attention_impl")
 
     @classmethod
     def default(cls, backbone: str, image_size: int = 224) -> EncoderConfig:
@@ -167,9 +174,9 @@ class ImageEncoder:
     def _module(self) -> Any:
         spec, dtype = self.cfg.spec, jnp.dtype(self.cfg.dtype)
         if isinstance(spec, ClipSpec):
-            return ClipVision(spec, dtype)
+            return ClipVision(spec, dtype, attention_impl=self.cfg.attention_impl)
         if isinstance(spec, Dinov2Spec):
-            return Dinov2(spec, dtype)
+            return Dinov2(spec, dtype, attention_impl=self.cfg.attention_impl)
         return ResNet(spec, dtype)
 
     def init(self, key: jax.Array) -> Params:

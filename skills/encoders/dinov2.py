@@ -59,10 +59,12 @@ class Dinov2(nn.Module):
     Attributes:
       spec: sizes.
       dtype: compute dtype (params stay float32).
+      attention_impl: how the blocks' attention core runs (`layers.AttentionImpl`; same params).
     """
 
     spec: Dinov2Spec
     dtype: Any = jnp.float32
+    attention_impl: str = "einsum"
 
     def setup(self):
         s = self.spec
@@ -86,6 +88,7 @@ class Dinov2(nn.Module):
             s.ln_eps,
             layerscale=True,
             dtype=self.dtype,
+            attention_impl=self.attention_impl,
         )
         self.norm = nn.LayerNorm(epsilon=s.ln_eps, dtype=self.dtype)
 

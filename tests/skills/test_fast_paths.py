@@ -9,7 +9,6 @@ Regenerate it only when the default path is meant to change:
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import json
 import sys
 from pathlib import Path
@@ -19,11 +18,14 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from experiments import bench_skill as bench
 from skills.act.checkpoint import check_params_match
 from skills.act.config import ACTConfig, ACTSpec
 from skills.act.cross_attention import cross_attention_map
+from skills.act.features import cache_key
 from skills.act.model import PolicyInputs, init_act, make_act, token_grid
 from skills.encoders import EncoderConfig, make_clip
+from skills.encoders.api import ImageEncoder
 from skills.encoders.clip import ClipVision
 from skills.encoders.layers import Transformer, causal_mask, check_attention_impl
 
@@ -225,6 +227,25 @@ def test_encoder_xla_attention_matches_einsum():
     )
 
 
+@pytest.mark.parametrize("backbone", ["clip", "dinov2"])
+def test_encoder_config_attention_impl(backbone):
+    """`EncoderConfig.attention_impl` reaches the ViT tower through `ImageEncoder`: "xla" gives
+    the einsum features; "cudnn" with a float32 tower is refused; the cache key ignores it."""
+    cfg = EncoderConfig.smoke(backbone)
+    plain = ImageEncoder(cfg)
+    params = plain.init(jax.random.key(0))
+    x = jnp.asarray(np.random.default_rng(0).random((2, cfg.image_size, cfg.image_size, 3)))
+    fused = ImageEncoder(dataclasses.replace(cfg, attention_impl="xla"))
+    assert fused._module().attention_impl == "xla"
+    np.testing.assert_allclose(fused(params, x), plain(params, x), rtol=1e-5, atol=1e-5)
+    with pytest.raises(ValueError, match="EncoderConfig.attention_impl='cudnn' needs bfloat16"):
+        dataclasses.replace(cfg, attention_impl="cudnn")
+    keyed = dataclasses.asdict(dataclasses.replace(cfg, attention_impl="xla"))
+    assert cache_key(keyed, "w", "d", ["head"]) == cache_key(
+        dataclasses.asdict(cfg), "w", "d", ["head"]
+    )
+
+
 def _avg_pool_np(x: np.ndarray, p: int) -> np.ndarray:
     *lead, h, w, c = x.shape
     return x.reshape(*lead, h // p, p, w // p, p, c).mean(axis=(-4, -2))
@@ -271,23 +292,16 @@ def test_feature_pool_is_pooling_the_input():
         np.testing.assert_allclose(got.actions, ref.actions, rtol=1e-5, atol=1e-5)
 
 
-def _bench_module():
-    spec = importlib.util.spec_from_file_location(
-        "bench_skill_fast", ROOT / "experiments" / "bench_skill.py"
-    )
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_bench_flags(tmp_path):
-    bench = _bench_module()
     out = tmp_path / "b.json"
     argv = ["--tiny", "--attention-impl", "einsum", "cudnn", "--feature-pool", "1", "2"]
     cfg = bench.parse_args([*argv, "--dtypes", "bfloat16", "--out", str(out)])
     assert cfg.attention_impls == ("einsum", "cudnn") and cfg.feature_pools == (1, 2)
     assert cfg.out == str(out) and cfg.attention_dropout is None
+    assert cfg.encoder_dtype == "float32"
+    assert bench.parse_args([*argv, "--encoder-dtype", "bfloat16"]).encoder_dtype == "bfloat16"
+    with pytest.raises(ValueError, match="needs --encoder-dtype bfloat16"):
+        bench.parse_args([*argv, "--encoder-attention-impl", "cudnn"])
     names = [bench.variant_name(*v) for v in cfg.variants()]
     assert names == [
         "bfloat16",
@@ -311,7 +325,6 @@ def test_bench_flags(tmp_path):
 @pytest.mark.slow
 def test_bench_tiny_fast_paths(tmp_path):
     """The speed variants run end to end at tiny size on CPU (xla stands in for cudnn)."""
-    bench = _bench_module()
     out = tmp_path / "b.json"
     cfg = bench.parse_args(
         ["--tiny", "--no-lerobot", "--dtypes", "float32", "--iters", "2", "--batch-sizes", "4"]
