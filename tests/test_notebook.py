@@ -8,9 +8,8 @@ evaluation, so its kernel compiles nothing.
 """
 
 import dataclasses
-import importlib.util
+import importlib
 import json
-import sys
 from pathlib import Path
 
 import nbformat
@@ -22,11 +21,7 @@ NOTEBOOK = ROOT / "notebooks" / "wbc_training.ipynb"
 
 
 def _load(name: str):
-    spec = importlib.util.spec_from_file_location(name, ROOT / "experiments" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses resolve string annotations through it
-    spec.loader.exec_module(module)
-    return module
+    return importlib.import_module(f"experiments.{name}")
 
 
 @pytest.fixture(scope="module")

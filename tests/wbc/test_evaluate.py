@@ -5,11 +5,9 @@ table, plot and JSON checks run on hand-made results.
 """
 
 import dataclasses
-import importlib.util
+import importlib
 import json
 import math
-import sys
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -36,7 +34,6 @@ from wbc.evaluate import (
 )
 from wbc.task import TaskConfig, WholeBodyEnv
 
-ROOT = Path(__file__).resolve().parents[2]
 CFG = dataclasses.replace(
     EvalConfig().smoke(), episode_seconds=0.6, measure_seconds=0.2, push_at_seconds=0.2
 )
@@ -214,11 +211,7 @@ def test_plot_and_json_roundtrip(tmp_path):
 
 
 def _eval_script():
-    spec = importlib.util.spec_from_file_location("eval_wbc", ROOT / "experiments" / "eval_wbc.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
+    return importlib.import_module("experiments.eval_wbc")
 
 
 def test_cli_rejects_bad_run_dirs(tmp_path, capsys):

@@ -3,23 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
-import sys
-from pathlib import Path
+import importlib
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[3]
-
 
 def _train_skill():
-    spec = importlib.util.spec_from_file_location(
-        "train_skill_experiment", ROOT / "experiments" / "train_skill.py"
-    )
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
+    return importlib.import_module("experiments.train_skill")
 
 
 @pytest.fixture(scope="session")

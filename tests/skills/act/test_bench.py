@@ -2,24 +2,15 @@
 
 from __future__ import annotations
 
-import importlib.util
+import importlib
 import json
-import sys
-from pathlib import Path
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[3]
 
 
 @pytest.mark.slow
 def test_bench_tiny(tmp_path, monkeypatch):
-    spec = importlib.util.spec_from_file_location(
-        "bench_skill", ROOT / "experiments" / "bench_skill.py"
-    )
-    bench = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = bench
-    spec.loader.exec_module(bench)
+    bench = importlib.import_module("experiments.bench_skill")
     monkeypatch.setenv("OUT", str(tmp_path))
     cfg = bench.parse_args(["--tiny", "--iters", "2", "--batch-sizes", "4", "--dtypes", "float32"])
     assert cfg == bench.BenchConfig(

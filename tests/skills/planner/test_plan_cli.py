@@ -1,6 +1,6 @@
 """experiments/plan.py end to end: offline, and the LLM planner against a local chat server."""
 
-import importlib.util
+import importlib
 import json
 import re
 import subprocess
@@ -19,11 +19,7 @@ ROOT = Path(__file__).resolve().parents[3]
 
 
 def load_cli():
-    spec = importlib.util.spec_from_file_location("plan_cli", ROOT / "experiments" / "plan.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["plan_cli"] = mod  # dataclasses resolve string annotations through sys.modules
-    spec.loader.exec_module(mod)
-    return mod
+    return importlib.import_module("experiments.plan")
 
 
 def fake_llm(tasks, reply):
