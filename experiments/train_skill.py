@@ -77,6 +77,10 @@ class TrainSkillConfig:
       weights: pretrained backbone file (None: random init from `backbone_seed`).
       backbone_seed: random-init seed of the backbone.
       image_size: backbone input side (default 224, the encoder's smoke size for the smoke preset).
+      encoder_dtype: compute dtype of the frozen backbone (`EncoderConfig.dtype`): "bfloat16"
+        is faster on a GPU; its features get their own cache entry.
+      encoder_attention_impl: the ViT backbone's attention (`EncoderConfig.attention_impl`):
+        "cudnn" (fused, GPU, needs `encoder_dtype` bfloat16) shares the einsum cache entry.
       cross_attention: feed the text-image map (needs CLIP).
       cameras: comma-separated camera names, e.g. "head,wrist", "head", "wrist".
       name: run name suffix.
@@ -98,6 +102,8 @@ class TrainSkillConfig:
     weights: Path | None = None
     backbone_seed: int = 0
     image_size: int | None = None
+    encoder_dtype: Literal["float32", "bfloat16"] = "float32"
+    encoder_attention_impl: Literal["einsum", "xla", "cudnn"] = "einsum"
     cross_attention: bool = True
     cameras: str = "head,wrist"
     name: str = "skill"
@@ -120,6 +126,11 @@ class TrainSkillConfig:
             )
         if self.synthetic_episodes < 1:
             raise ValueError("--synthetic-episodes must be >= 1")
+        if self.encoder_attention_impl == "cudnn" and self.encoder_dtype != "bfloat16":
+            raise ValueError(
+                "--encoder-attention-impl cudnn needs --encoder-dtype bfloat16 (cuDNN's fused "
+                "attention has no float32 kernel); use xla or einsum for a float32 backbone"
+            )
 
     @property
     def camera_tuple(self) -> tuple[str, ...]:
@@ -133,7 +144,13 @@ class TrainSkillConfig:
         else:
             full = EncoderConfig.default(self.backbone)
             variant, size = self.variant or full.variant, self.image_size or full.image_size
-        return EncoderConfig(backbone=self.backbone, variant=variant, image_size=size)
+        return EncoderConfig(
+            backbone=self.backbone,
+            variant=variant,
+            image_size=size,
+            dtype=self.encoder_dtype,
+            attention_impl=self.encoder_attention_impl,
+        )
 
     @property
     def act_config(self) -> ACTConfig:

@@ -246,6 +246,19 @@ def test_encoder_config_attention_impl(backbone):
     )
 
 
+def test_train_skill_encoder_flags():
+    """`train_skill.py --encoder-dtype/--encoder-attention-impl` reach the backbone's config."""
+    from experiments.train_skill import TrainSkillConfig, parse_args
+
+    cfg = parse_args(["--preset", "smoke", "--encoder-dtype", "bfloat16"])
+    enc = cfg.encoder_config
+    assert (enc.dtype, enc.attention_impl) == ("bfloat16", "einsum")
+    enc = parse_args(["--encoder-attention-impl", "xla"]).encoder_config
+    assert (enc.dtype, enc.attention_impl, enc.variant) == ("float32", "xla", "B/16")
+    with pytest.raises(ValueError, match="cudnn needs --encoder-dtype bfloat16"):
+        TrainSkillConfig(encoder_attention_impl="cudnn")
+
+
 def _avg_pool_np(x: np.ndarray, p: int) -> np.ndarray:
     *lead, h, w, c = x.shape
     return x.reshape(*lead, h // p, p, w // p, p, c).mean(axis=(-4, -2))
