@@ -6,7 +6,11 @@
 #   bash experiments/gpu_benchmarks.sh skill render   # any subset, in order
 #
 # The GPU machine has no network: bring its missing packages as wheels (Python 3.12, x86_64), in
-# three folders so each call's upload stays under 64 MiB (carry only the ones a stage needs):
+# three folders so each call's upload stays under 64 MiB (carry only the ones a stage needs; with
+# the shipped checkpoints the tree plus .whl/ and .whl_anchor/ is over it, so for `wbc` carry
+# .whl_bench/ = .whl/ without h5py (bench_wbc, bench_env, train_wbc, brax and playground import
+# none; checked by blocking it): `mkdir .whl_bench &&
+# ln .whl/*.whl .whl_bench/ && rm .whl_bench/h5py-*`):
 #   .whl/         mujoco==3.17.0 mujoco-mjx==3.17.0 brax==0.14.2 jaxopt ml-collections tensorboardx
 #                 trimesh mediapy tyro rich h5py pyopengl (+ their pure-Python needs)  -- all stages
 #   .whl_anchor/  playground==0.2.0 lxml                                              -- `wbc`
@@ -34,9 +38,12 @@ mkdir -p "$OUT"
 
 # Wheels: .whl/ (core), .whl_anchor/ (playground for `wbc`), .whl_lerobot/ (lerobot for `skill`);
 # split so each call's carry stays under the device's 64 MiB.
-if [ -d .whl ]; then
+# Any .whl*/ folders that were carried; a wheel found in two of them is installed once (e.g.
+# .whl_bench/, a copy of .whl/ without h5py that fits the `wbc` stage's upload with .whl_anchor/).
+mapfile -t wheels < <(ls .whl*/*.whl 2>/dev/null | awk -F/ '!seen[$NF]++')
+if [ ${#wheels[@]} -gt 0 ]; then
   python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site \
-    .whl*/*.whl || exit 1
+    "${wheels[@]}" || exit 1
   export PYTHONPATH=/tmp/site:$PWD
 fi
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv >"$OUT/gpu.txt" 2>&1
