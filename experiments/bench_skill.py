@@ -73,8 +73,7 @@ from skills.act.train import (
 from skills.data import NormStats
 from skills.encoders import EncoderConfig
 from skills.encoders.api import ImageEncoder
-
-ATTENTION_IMPLS = ("einsum", "xla", "cudnn")
+from skills.encoders.layers import ATTENTION_IMPLS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -256,6 +255,11 @@ def bench_ours(cfg: BenchConfig, partial: dict[str, Any] | None = None) -> dict[
             partial["ours"] = out
             _save_partial(partial, cfg.out)
 
+    # The same inputs for every variant: on the device for the compiled step, and as numpy.
+    text = jnp.asarray(backbone.text_embeddings(["red ball"]))
+    dev_images = tuple(jax.device_put(im) for im in images)
+    dev_qpos = jax.device_put(qpos)
+    obs = SkillObservation({"head": images[0], "wrist": images[1]}, qpos)
     refs: dict[tuple[str, int], tuple[str, np.ndarray]] = {}  # einsum chunk per (dtype, pool)
     for dtype, impl, pool in cfg.variants():
         name = variant_name(dtype, impl, pool)
@@ -292,11 +296,7 @@ def bench_ours(cfg: BenchConfig, partial: dict[str, Any] | None = None) -> dict[
             policy = SkillPolicy(
                 act_cfg=act_cfg, spec=spec, params=params, norm_stats=stats, backbone=var_backbone
             )
-            text = jnp.asarray(backbone.text_embeddings(["red ball"]))
             infer = policy._infer  # the policy's own compiled step, timed without host transfers
-            dev_images = tuple(jax.device_put(im) for im in images)
-            dev_qpos = jax.device_put(qpos)
-            obs = SkillObservation({"head": images[0], "wrist": images[1]}, qpos)
             args = (params, backbone.params, dev_images, dev_qpos, text)
             res["inference_device"] = _time_calls(
                 lambda infer=infer, args=args: infer(*args), cfg.iters, cfg.warmup

@@ -281,9 +281,8 @@ class Kinematics:
     frame_origin: jax.Array  # (3,) command frame origin (world)
     frame_rot: jax.Array  # (3, 3) command frame -> world (yaw only)
     penetration: jax.Array  # (K,) > 0 where a body part collides
-    thigh_penetration: (
-        jax.Array
-    )  # (4,) > 0 where a thigh is within robot.THIGH_CLEARANCE of the trunk
+    # (4,) > 0 where a thigh is within robot.THIGH_CLEARANCE of the trunk
+    thigh_penetration: jax.Array
 
 
 def _depth_in_trunk(points, base_pos, base_rot, inflate) -> jax.Array:
