@@ -16,7 +16,7 @@ import json
 import os
 import time
 from pathlib import Path
-from typing import Literal
+from typing import Literal, TypeVar
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -29,7 +29,6 @@ from wbc.ppo.config import PPOConfig, config_from_dict  # noqa: E402
 from wbc.ppo.train import make_policy, train  # noqa: E402
 from wbc.task import (  # noqa: E402
     Mode,
-    RewardScales,
     TaskConfig,
     WholeBodyEnv,
     make_randomization_fn,
@@ -199,6 +198,9 @@ def run(cfg: TrainWBCConfig, *, resume: str | None = None, progress: bool = True
     return run_dir
 
 
+T = TypeVar("T")
+
+
 @dataclasses.dataclass(frozen=True)
 class Args:
     """Command line of train_wbc."""
@@ -213,25 +215,34 @@ class Args:
     eval_interval: int | None = None  # 0: no periodic evaluation (saves its compile)
     name: str | None = None
     reward: tuple[str, ...] = ()  # RewardScales overrides NAME=VALUE, e.g. tracking_ee_pos_fine=2
+    command: tuple[str, ...] = ()  # CommandConfig number overrides NAME=VALUE, e.g. top_down_prob=1
     video: bool = True
     progress: bool = True
 
 
-def override_reward_scales(scales: RewardScales, items: tuple[str, ...]) -> RewardScales:
-    """`scales` with each "NAME=VALUE" of `items` applied; unknown names and bad values raise."""
-    known = {f.name for f in dataclasses.fields(RewardScales)}
+def override_scalars(config: T, items: tuple[str, ...], flag: str) -> T:
+    """`config` (a frozen dataclass) with each "NAME=VALUE" of `items` applied to its number fields.
+
+    Unknown names, non-number fields and bad values raise a ValueError that names `flag`.
+    """
+    known = {
+        f.name
+        for f in dataclasses.fields(config)
+        if isinstance(getattr(config, f.name), (int, float))
+        and not isinstance(getattr(config, f.name), bool)
+    }
     over = {}
     for item in items:
         name, sep, value = item.partition("=")
         if not sep or name not in known:
             raise ValueError(
-                f"--reward {item!r}: expected NAME=VALUE with NAME one of {sorted(known)}"
+                f"{flag} {item!r}: expected NAME=VALUE with NAME one of {sorted(known)}"
             )
         try:
             over[name] = float(value)
         except ValueError:
-            raise ValueError(f"--reward {item!r}: {value!r} is not a number") from None
-    return dataclasses.replace(scales, **over)
+            raise ValueError(f"{flag} {item!r}: {value!r} is not a number") from None
+    return dataclasses.replace(config, **over)
 
 
 def main(args: Args) -> Path:
@@ -253,8 +264,11 @@ def main(args: Args) -> Path:
             cfg, task=dataclasses.replace(cfg.task, mode=args.mode), name=f"{cfg.name}-{args.mode}"
         )
     if args.reward:
-        reward = override_reward_scales(cfg.task.reward, args.reward)
+        reward = override_scalars(cfg.task.reward, args.reward, "--reward")
         cfg = dataclasses.replace(cfg, task=dataclasses.replace(cfg.task, reward=reward))
+    if args.command:
+        command = override_scalars(cfg.task.command, args.command, "--command")
+        cfg = dataclasses.replace(cfg, task=dataclasses.replace(cfg.task, command=command))
     if args.name:
         cfg = dataclasses.replace(cfg, name=args.name)
     cfg = dataclasses.replace(cfg, max_minutes=args.max_minutes, video=args.video)

@@ -111,6 +111,18 @@ class CommandConfig:
     ee_pitch: tuple[float, float] = (-1.2566, 1.0472)  # + = above the frame origin
     ee_yaw: tuple[float, float] = (-1.2, 1.2)
     ee_ori_delta: float = 0.5  # [rad] uniform roll/pitch/yaw deltas around the pointing pose
+    # Top-down goals (tabletop / trash / bin grasps): with this probability a goal below
+    # `top_down_max_z` (command frame) asks for the gripper pointing down, pitch drawn from
+    # `top_down_pitch`, jaw yaw anywhere within +-pi/2 of the pointing yaw. The pointing pose of a
+    # table-height goal is ~80 deg from top-down, outside the pointing deltas above; 0 keeps the
+    # sampling of the checkpoints trained before this option (`wbc-v4` and older).
+    top_down_prob: float = 0.0
+    top_down_pitch: tuple[float, float] = (1.25, 1.5708)  # [rad] + = nose down
+    top_down_max_z: float = 0.1  # [m]
+    # Each EE trajectory closes the gripper with this probability (else opens it), so the actor
+    # sees its finger state closed as well as open: with 0 (`wbc-v4` and older) the fingers were
+    # always open in training, and a closing grasp is an observation the policy never met.
+    gripper_close_prob: float = 0.0
     ee_traj_seconds: tuple[float, float] = (1.0, 3.0)
     ee_hold_seconds: tuple[float, float] = (0.5, 2.0)
     ee_world_z: tuple[float, float] = (0.05, 1.25)  # targets from the floor to ~1.2 m shelves
@@ -122,8 +134,9 @@ class CommandConfig:
             lo, hi = getattr(self, name)
             if not 0 <= lo <= hi:
                 raise ValueError(f"CommandConfig.{name}={lo, hi} must satisfy 0 <= lo <= hi")
-        if not 0.0 <= self.zero_twist_prob <= 1.0:
-            raise ValueError(f"CommandConfig.zero_twist_prob={self.zero_twist_prob} not in [0, 1]")
+        for name in ("zero_twist_prob", "top_down_prob", "gripper_close_prob"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"CommandConfig.{name}={getattr(self, name)} not in [0, 1]")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -375,7 +388,8 @@ class WholeBodyEnv:
         twist = self._sample_twist(k_cmd)
         ee_traj = self._sample_ee_traj(k_ee, kin.ee_pos_frame, rot.mat_to_quat(kin.ee_rot_frame))
         ee_pos, ee_quat = ee_traj.current()
-        command = Command(base_twist=twist, ee_pos=ee_pos, ee_quat=ee_quat, gripper=jnp.zeros(()))
+        gripper = self._sample_gripper(k_ee)
+        command = Command(base_twist=twist, ee_pos=ee_pos, ee_quat=ee_quat, gripper=gripper)
         info = WBCInfo(
             command=command,
             ee_traj=ee_traj,
@@ -768,7 +782,11 @@ class WholeBodyEnv:
         )
         z_lo, z_hi = c.ee_world_z[0] - c.frame_height, c.ee_world_z[1] - c.frame_height
         pos = pos.at[2].set(jnp.clip(pos[2], z_lo, z_hi))
-        return pos, self.pointing_quat(pos, k_o)
+        # Keys of their own (fold_in), so the pointing draws match the runs before top_down_prob.
+        k_td, k_choose = jax.random.split(jax.random.fold_in(key, 1))
+        top_down = (jax.random.uniform(k_choose) < c.top_down_prob) & (pos[2] < c.top_down_max_z)
+        quat = jnp.where(top_down, self.top_down_quat(pos, k_td), self.pointing_quat(pos, k_o))
+        return pos, quat
 
     def pointing_quat(self, pos: jax.Array, key: jax.Array | None = None) -> jax.Array:
         """Gripper pointing outward along the goal direction (downward for low goals) + deltas."""
@@ -779,6 +797,17 @@ class WholeBodyEnv:
             d = self.cfg.command.ee_ori_delta
             rpy = rpy + jax.random.uniform(key, (3,), minval=-d, maxval=d)
         return rot.rpy_to_quat(rpy)
+
+    def top_down_quat(self, pos: jax.Array, key: jax.Array) -> jax.Array:
+        """Gripper pointing (nearly) straight down over `pos`, jaws at a random yaw."""
+        c = self.cfg.command
+        k_p, k_y, k_r = jax.random.split(key, 3)
+        pitch = jax.random.uniform(k_p, (), minval=c.top_down_pitch[0], maxval=c.top_down_pitch[1])
+        yaw = jnp.arctan2(pos[1], pos[0]) + jax.random.uniform(
+            k_y, (), minval=-jnp.pi / 2, maxval=jnp.pi / 2
+        )
+        roll = jax.random.uniform(k_r, (), minval=-0.2, maxval=0.2)
+        return rot.rpy_to_quat(jnp.array([roll, pitch, yaw]))
 
     def _sample_ee_traj(self, key, start_pos, start_quat) -> EETrajectory:
         c = self.cfg.command
@@ -810,8 +839,16 @@ class WholeBodyEnv:
         resample = twist_timer <= 0
         twist = jnp.where(resample, self._sample_twist(k_twist), info.command.base_twist)
         twist_timer = jnp.where(resample, cfg.command.twist_resample_seconds, twist_timer)
-        command = info.command.replace(base_twist=twist, ee_pos=ee_pos, ee_quat=ee_quat)
+        gripper = jnp.where(expired, self._sample_gripper(k_ee), info.command.gripper)
+        command = info.command.replace(
+            base_twist=twist, ee_pos=ee_pos, ee_quat=ee_quat, gripper=gripper
+        )
         return command, traj, twist_timer
+
+    def _sample_gripper(self, k_ee: jax.Array) -> jax.Array:
+        """1 (closed) with `gripper_close_prob`, else 0; its own key, so the EE draws stay as before."""
+        u = jax.random.uniform(jax.random.fold_in(k_ee, 2))
+        return (u < self.cfg.command.gripper_close_prob).astype(jnp.float32)
 
     # ----- deploy-time views -------------------------------------------------------------------
     def actor_frame(self, data: mjx.Data, command: Command, last_action: jax.Array) -> jax.Array:

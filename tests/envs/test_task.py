@@ -132,12 +132,48 @@ def test_whole_body_arm_prior_none_is_pure_rl_and_residual_is_bounded(env):
         (lambda: TaskConfig(arm_residual_scale=-0.1), "arm_residual_scale"),
         (lambda: CommandConfig(ee_radius=(0.9, 0.3)), "ee_radius"),
         (lambda: CommandConfig(zero_twist_prob=1.5), "zero_twist_prob"),
+        (lambda: CommandConfig(top_down_prob=-0.1), "top_down_prob"),
+        (lambda: CommandConfig(gripper_close_prob=2.0), "gripper_close_prob"),
         (lambda: CommandLimits(vx=(0.2, 0.8)), "contain 0"),
     ],
 )
 def test_invalid_configs_raise_clear_errors(make, match):
     with pytest.raises(ValueError, match=match):
         make()
+
+
+def test_top_down_goals_point_the_gripper_down_and_default_sampling_is_unchanged(env):
+    from envs.math import quat_to_mat
+
+    keys = jax.random.split(jax.random.PRNGKey(3), 256)
+    pos, quat = jax.vmap(env.sample_ee_goal)(keys)
+    # top_down_prob 0 (the default): exactly the pointing pose with the goal key's 4th split.
+    k_o = jax.vmap(lambda k: jax.random.split(k, 4)[3])(keys)
+    np.testing.assert_array_equal(quat, jax.vmap(env.pointing_quat)(pos, k_o))
+
+    cfg = TaskConfig(command=CommandConfig(top_down_prob=1.0))
+    td_env = WholeBodyEnv(cfg)
+    pos, quat = jax.vmap(td_env.sample_ee_goal)(keys)
+    approach = np.asarray(jax.vmap(quat_to_mat)(quat))[:, :, 0]  # EE x: the approach axis
+    low = np.asarray(pos[:, 2]) < cfg.command.top_down_max_z
+    assert 20 < low.sum() < len(low)
+    down_angle = np.arccos(np.clip(-approach[:, 2], -1, 1))  # 0 = straight down
+    max_tilt = np.pi / 2 - cfg.command.top_down_pitch[0] + 0.2 + 1e-3  # pitch range + roll
+    assert np.all(down_angle[low] <= max_tilt)
+    np.testing.assert_array_equal(  # goals above top_down_max_z keep the pointing pose
+        quat[~low], jax.vmap(env.pointing_quat)(pos[~low], k_o[~low])
+    )
+
+
+def test_gripper_commands_follow_gripper_close_prob(env):
+    keys = jax.random.split(jax.random.PRNGKey(5), 512)
+    assert not np.any(jax.vmap(env._sample_gripper)(keys))  # default 0: always open, as before
+    half = WholeBodyEnv(TaskConfig(command=CommandConfig(gripper_close_prob=0.5)))
+    closed = np.asarray(jax.vmap(half._sample_gripper)(keys))
+    assert set(np.unique(closed)) == {0.0, 1.0} and 0.4 < closed.mean() < 0.6
+    always = WholeBodyEnv(TaskConfig(command=CommandConfig(gripper_close_prob=1.0)))
+    state = jax.jit(always.reset)(jax.random.PRNGKey(0))
+    assert float(state.info.command.gripper) == 1.0
 
 
 def test_unknown_reward_term_is_a_type_error():
