@@ -24,7 +24,17 @@ def env():
     return WholeBodyEnv(TaskConfig())
 
 
-def test_vmapped_random_rollout_matches_spec_and_stays_finite(env):
+@pytest.fixture(scope="module")
+def options_env():
+    """Both sampling options on: every low goal top-down, half the trajectories closed."""
+    return WholeBodyEnv(
+        TaskConfig(command=CommandConfig(top_down_prob=1.0, gripper_close_prob=0.5))
+    )
+
+
+def test_vmapped_random_rollout_matches_spec_and_stays_finite(options_env):
+    # With both command-sampling options on, so their reset/step code runs here too.
+    env = options_env
     n, steps = 4, 200
     rand_fn = make_randomization_fn(env)
     models, axes = rand_fn(jax.random.PRNGKey(0), n)
@@ -39,11 +49,12 @@ def test_vmapped_random_rollout_matches_spec_and_stays_finite(env):
         def body(s, k):
             a = jax.random.uniform(k, (n, env.action_size), minval=-1.0, maxval=1.0)
             s = step(models, s, a)
-            return s, (s.reward, s.done, s.obs.actor, s.metrics["track/ee_pos_err"])
+            out = (s.reward, s.done, s.obs.actor, s.metrics["track/ee_pos_err"])
+            return s, (*out, s.info.command.gripper)
 
         return jax.lax.scan(body, state, jax.random.split(k1, steps))
 
-    state, (reward, done, actor, ee_err) = rollout(jax.random.PRNGKey(1))
+    state, (reward, done, actor, ee_err, gripper) = rollout(jax.random.PRNGKey(1))
     spec = env.observation_spec
     assert state.obs.actor.shape == (n, spec.actor)
     assert state.obs.critic.shape == (n, spec.critic)
@@ -54,6 +65,8 @@ def test_vmapped_random_rollout_matches_spec_and_stays_finite(env):
     # Full-scale random actions at 50 Hz knock robots over within 4 s: terminations do fire, and
     # the auto-reset keeps the batch finite afterwards (checked above).
     assert float(done.sum()) > 0
+    # gripper_close_prob 0.5: open and closed trajectories both occur.
+    assert set(np.unique(np.asarray(gripper))) == {0.0, 1.0}
 
 
 @pytest.mark.parametrize("mode", ["arm_only", "whole_body"])
@@ -142,7 +155,7 @@ def test_invalid_configs_raise_clear_errors(make, match):
         make()
 
 
-def test_top_down_goals_point_the_gripper_down_and_default_sampling_is_unchanged(env):
+def test_top_down_goals_point_the_gripper_down_and_default_sampling_is_unchanged(env, options_env):
     from envs.math import quat_to_mat
 
     keys = jax.random.split(jax.random.PRNGKey(3), 256)
@@ -151,29 +164,25 @@ def test_top_down_goals_point_the_gripper_down_and_default_sampling_is_unchanged
     k_o = jax.vmap(lambda k: jax.random.split(k, 4)[3])(keys)
     np.testing.assert_array_equal(quat, jax.vmap(env.pointing_quat)(pos, k_o))
 
-    cfg = TaskConfig(command=CommandConfig(top_down_prob=1.0))
-    td_env = WholeBodyEnv(cfg)
-    pos, quat = jax.vmap(td_env.sample_ee_goal)(keys)
+    cmd = options_env.cfg.command
+    pos, quat = jax.vmap(options_env.sample_ee_goal)(keys)
     approach = np.asarray(jax.vmap(quat_to_mat)(quat))[:, :, 0]  # EE x: the approach axis
-    low = np.asarray(pos[:, 2]) < cfg.command.top_down_max_z
+    low = np.asarray(pos[:, 2]) < cmd.top_down_max_z
     assert 20 < low.sum() < len(low)
     down_angle = np.arccos(np.clip(-approach[:, 2], -1, 1))  # 0 = straight down
-    max_tilt = np.pi / 2 - cfg.command.top_down_pitch[0] + 0.2 + 1e-3  # pitch range + roll
+    max_tilt = np.pi / 2 - cmd.top_down_pitch[0] + 1e-3  # roll turns about the approach axis
     assert np.all(down_angle[low] <= max_tilt)
     np.testing.assert_array_equal(  # goals above top_down_max_z keep the pointing pose
         quat[~low], jax.vmap(env.pointing_quat)(pos[~low], k_o[~low])
     )
 
 
-def test_gripper_commands_follow_gripper_close_prob(env):
+def test_gripper_commands_follow_gripper_close_prob(env, options_env):
     keys = jax.random.split(jax.random.PRNGKey(5), 512)
     assert not np.any(jax.vmap(env._sample_gripper)(keys))  # default 0: always open, as before
-    half = WholeBodyEnv(TaskConfig(command=CommandConfig(gripper_close_prob=0.5)))
-    closed = np.asarray(jax.vmap(half._sample_gripper)(keys))
+    closed = np.asarray(jax.vmap(options_env._sample_gripper)(keys))
     assert set(np.unique(closed)) == {0.0, 1.0} and 0.4 < closed.mean() < 0.6
-    always = WholeBodyEnv(TaskConfig(command=CommandConfig(gripper_close_prob=1.0)))
-    state = jax.jit(always.reset)(jax.random.PRNGKey(0))
-    assert float(state.info.command.gripper) == 1.0
+    # Reset and step put it into the command: checked in the vmapped rollout test.
 
 
 def test_unknown_reward_term_is_a_type_error():
