@@ -499,20 +499,29 @@ class ShelfExpert(ScriptedExpert):
             if o.shape == "box"
             else o.size[0] + (o.size[1] if o.shape == "capsule" else 0.0)
         )
-        grasp = (
-            np.array(o.pos) + [-max(x_extent - 0.035, 0.0), 0.0, 0.0] + self.offset * [0, 1, 0.5]
-        )
 
-        def at_obj(m, d):
-            return grasp
+        def grasp_at(obj_pos) -> np.ndarray:
+            return (
+                np.asarray(obj_pos)
+                + [-max(x_extent - 0.035, 0.0), 0.0, 0.0]
+                + self.offset * [0, 1, 0.5]
+            )
+
+        self._grasp = grasp_at(o.pos)
+
+        def front(m, d):
+            # Out in front, the operator aims at where the object is now (a retry after a push
+            # or a fall re-aims); the grasp point is then held while the hand goes in.
+            self._grasp = grasp_at(body_pos(m, d, name))
+            return np.array([out_x, self._grasp[1], self._grasp[2]]), R
 
         return [
-            Phase("front", lambda m, d: (np.array([out_x, o.pos[1], o.pos[2]]), R), gripper=0.0, tol=0.02, timeout=4.0),
-            Phase("in", lambda m, d: (at_obj(m, d), R), tol=0.012, timeout=3.0),
+            Phase("front", front, gripper=0.0, tol=0.02, timeout=4.0),
+            Phase("in", lambda m, d: (self._grasp, R), tol=0.012, timeout=3.0),
             Phase("close", None, gripper=1.0, tol=None, timeout=0.6, min_time=0.6),
-            Phase("lift", lambda m, d: (grasp + [0, 0, 0.03], R), tol=0.015,
+            Phase("lift", lambda m, d: (self._grasp + [0, 0, 0.03], R), tol=0.015,
                   timeout=1.5, check=lambda m, d: held(m, d, name)),
-            Phase("out", lambda m, d: (np.array([out_x, o.pos[1], o.pos[2] + 0.03]), R), tol=0.02, timeout=3.0),
+            Phase("out", lambda m, d: (np.array([out_x, self._grasp[1], self._grasp[2] + 0.03]), R), tol=0.02, timeout=3.0),
             Phase("level", lambda m, d: (np.array([out_x, dst_y, dst_z + 0.01]), R), tol=0.02, timeout=4.0),
             Phase("place", lambda m, d: (np.array([place_x - max(x_extent - 0.035, 0.0), dst_y, dst_z]), R),
                   tol=0.015, timeout=3.0),

@@ -1,6 +1,7 @@
 """Scripted-expert pieces that need no simulation: joystick station keeping, base positioning,
 and which controllers get them."""
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -60,3 +61,22 @@ def test_floor_pick_walks_to_its_standoff_only_when_the_base_moves(task):
     xy, yaw = standing.base_goal(np.array([0.1, 0.2]), 0.3)
     np.testing.assert_allclose(xy, [0.1, 0.2])
     assert yaw == 0.3
+
+
+def test_shelf_retry_aims_at_where_the_object_is_now():
+    scene = make_scene("shelf_rearrange")
+    variant = scene.sample(0, "id")
+    model, data = scene.build(variant)
+    scene.reset(model, data, variant)
+    expert = make_expert(scene, variant, ExpertConfig(), seed=0)
+    front, go_in = expert.phases[0], expert.phases[1]
+    assert (front.name, go_in.name) == ("front", "in")
+    before = go_in.target(model, data)[0].copy()
+    # Knock the object 5 cm sideways (as a failed grasp does), then come back out in front.
+    qadr = model.jnt_qposadr[model.joint(f"{variant.target}_free").id]
+    data.qpos[qadr + 1] += 0.05
+    mujoco.mj_forward(model, data)
+    aim = front.target(model, data)[0]
+    after = go_in.target(model, data)[0]
+    np.testing.assert_allclose(after - before, [0.0, 0.05, 0.0], atol=1e-9)
+    np.testing.assert_allclose(aim[1:], after[1:])  # "front" lines up with the new grasp point
