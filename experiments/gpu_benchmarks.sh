@@ -8,9 +8,10 @@
 # The GPU machine has no network: bring its missing packages as wheels (Python 3.12, x86_64), in
 # three folders so each call's upload stays under 64 MiB (carry only the ones a stage needs; with
 # the shipped checkpoints the tree plus .whl/ and .whl_anchor/ is over it, so for `wbc` carry
-# .whl_bench/ = .whl/ without h5py (bench_wbc, bench_env and train_wbc import with h5py blocked;
-# brax and playground have no `import h5py`): `mkdir .whl_bench &&
-# ln .whl/*.whl .whl_bench/ && rm .whl_bench/h5py-*`):
+# .whl_bench/ = .whl/ without h5py and pyopengl (bench_wbc, bench_env and train_wbc import with
+# h5py blocked; brax and playground have no `import h5py`; the stage runs with MUJOCO_GL=disabled,
+# so nothing imports OpenGL; without pyopengl the 2026-12-14 upload fit, with it it did not):
+# `mkdir .whl_bench && ln .whl/*.whl .whl_bench/ && rm .whl_bench/h5py-* .whl_bench/pyopengl-*`):
 #   .whl/         mujoco==3.17.0 mujoco-mjx==3.17.0 brax==0.14.2 jaxopt ml-collections tensorboardx
 #                 trimesh mediapy tyro rich h5py pyopengl (+ their pure-Python needs)  -- all stages
 #   .whl_anchor/  playground==0.2.0 lxml                                              -- `wbc`
