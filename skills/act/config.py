@@ -12,6 +12,8 @@ import dataclasses
 import json
 from typing import Any, Literal
 
+from skills.encoders.layers import check_attention_impl
+
 
 @dataclasses.dataclass(frozen=True)
 class ACTConfig:
@@ -153,15 +155,7 @@ class ACTConfig:
             self.dtype in ("float32", "bfloat16"),
             f"dtype must be float32/bfloat16, got {self.dtype!r}",
         )
-        need(
-            self.attention_impl in ("einsum", "xla", "cudnn"),
-            f"attention_impl must be 'einsum', 'xla' or 'cudnn', got {self.attention_impl!r}",
-        )
-        need(
-            self.attention_impl != "cudnn" or self.dtype == "bfloat16",
-            f"attention_impl='cudnn' needs dtype='bfloat16' (cuDNN's fused attention has no "
-            f"{self.dtype} kernel), got dtype={self.dtype!r}; use attention_impl='xla' for float32",
-        )
+        check_attention_impl(self.attention_impl, self.dtype, owner="ACTConfig.attention_impl")
         need(
             self.attention_dropout is None or 0.0 <= self.attention_dropout < 1.0,
             f"attention_dropout must be None or in [0, 1), got {self.attention_dropout}",

@@ -127,9 +127,9 @@ def test_config_fields():
     assert ACTConfig.from_json(json.loads(json.dumps(cfg.to_json()))) == cfg
     assert ACTConfig().attention_dropout_rate == 0.1  # None takes `dropout`, as before
     assert ACTConfig(attention_dropout=0.0).attention_dropout_rate == 0.0
-    with pytest.raises(ValueError, match="needs dtype='bfloat16'"):
+    with pytest.raises(ValueError, match="ACTConfig.attention_impl='cudnn' needs bfloat16"):
         ACTConfig(attention_impl="cudnn")
-    with pytest.raises(ValueError, match="attention_impl must be"):
+    with pytest.raises(ValueError, match="ACTConfig.attention_impl='flash' unknown"):
         ACTConfig(attention_impl="flash")
     with pytest.raises(ValueError, match="attention_dropout"):
         ACTConfig(attention_dropout=1.0)
