@@ -216,6 +216,8 @@ class Args:
     name: str | None = None
     reward: tuple[str, ...] = ()  # RewardScales overrides NAME=VALUE, e.g. tracking_ee_pos_fine=2
     command: tuple[str, ...] = ()  # CommandConfig number overrides NAME=VALUE, e.g. top_down_prob=1
+    # RandomizationConfig number overrides NAME=VALUE, e.g. ee_force_max=20
+    randomization: tuple[str, ...] = ()
     video: bool = True
     progress: bool = True
 
@@ -269,6 +271,13 @@ def main(args: Args) -> Path:
     if args.command:
         command = override_scalars(cfg.task.command, args.command, "--command")
         cfg = dataclasses.replace(cfg, task=dataclasses.replace(cfg.task, command=command))
+    if args.randomization:
+        randomization = override_scalars(
+            cfg.task.randomization, args.randomization, "--randomization"
+        )
+        cfg = dataclasses.replace(
+            cfg, task=dataclasses.replace(cfg.task, randomization=randomization)
+        )
     if args.name:
         cfg = dataclasses.replace(cfg, name=args.name)
     cfg = dataclasses.replace(cfg, max_minutes=args.max_minutes, video=args.video)

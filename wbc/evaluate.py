@@ -276,6 +276,7 @@ def fix_command(
         twist_timer=jnp.full_like(info.twist_timer, _NEVER),
         history=history,
         push_timer=push_timer.astype(info.push_timer.dtype),
+        ee_force=jnp.zeros_like(info.ee_force),  # the grid measures tracking without hand loads
     )
     return state.replace(info=info, obs=state.obs.replace(actor=history.reshape(-1)))
 

@@ -152,6 +152,21 @@ class RandomizationConfig:
     kd_factor: tuple[float, float] = (0.8, 1.2)
     push_seconds: float = 8.0  # [VBC] push every 8 s
     push_velocity: float = 0.5  # [VBC] <= 0.5 m/s
+    # A steady external force on the hand (link06), redrawn with each EE trajectory: with
+    # probability `ee_force_prob` a random direction and a magnitude up to `ee_force_max` [N], else
+    # none. The hand meets tables, floors and objects while grasping, and a policy that never felt a
+    # force there walks its base away under the IK arm's wound-up push. 0 (the default) trains as
+    # `wbc-v5` and older did.
+    ee_force_max: float = 0.0
+    ee_force_prob: float = 0.5
+
+    def __post_init__(self):
+        if self.ee_force_max < 0:
+            raise ValueError(f"RandomizationConfig.ee_force_max={self.ee_force_max} must be >= 0")
+        if not 0.0 <= self.ee_force_prob <= 1.0:
+            raise ValueError(
+                f"RandomizationConfig.ee_force_prob={self.ee_force_prob} not in [0, 1]"
+            )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -265,6 +280,9 @@ class WBCInfo:
     history: jax.Array  # (obs_history, frame_size)
     step: jax.Array  # () int
     push_timer: jax.Array  # () [s]
+    ee_force: (
+        jax.Array
+    )  # (3,) [N] world-frame force on the hand (`RandomizationConfig.ee_force_max`)
     key: jax.Array
 
 
@@ -401,6 +419,7 @@ class WholeBodyEnv:
             history=jnp.zeros((cfg.obs_history, self._frame_size)),
             step=jnp.zeros((), jnp.int32),
             push_timer=jax.random.uniform(k_push, (), maxval=cfg.randomization.push_seconds),
+            ee_force=self._sample_ee_force(k_ee),
             key=key,
         )
         frame = self._frame(kin, (command, info.last_action))
@@ -429,7 +448,10 @@ class WholeBodyEnv:
             .set(gripper_target)
         )
         data = self._maybe_push(data, info, k_push)
-        data = data.replace(ctrl=ctrl)
+        data = data.replace(
+            ctrl=ctrl,
+            xfrc_applied=data.xfrc_applied.at[self.idx.link06_body, :3].set(info.ee_force),
+        )
         data = self.physics(model, data)
         kin = self._kinematics(model, data)
 
@@ -458,7 +480,7 @@ class WholeBodyEnv:
         reward = jnp.where(bad, 0.0, reward)
 
         # Commands advance after the transition that was scored against them.
-        command, ee_traj, twist_timer = self._advance_commands(info, kin, k_twist, k_ee)
+        command, ee_traj, twist_timer, ee_force = self._advance_commands(info, kin, k_twist, k_ee)
         last_action = action
         frame = self._frame(kin, (command, last_action))
         history = jnp.concatenate([info.history[1:], frame[None]], axis=0)
@@ -475,6 +497,7 @@ class WholeBodyEnv:
             push_timer=jnp.where(
                 info.push_timer <= 0, cfg.randomization.push_seconds, info.push_timer - cfg.ctrl_dt
             ),
+            ee_force=ee_force,
             key=key,
         )
         obs = self._observation(model, data, kin, new_info, frame, noise_key=k_noise)
@@ -843,7 +866,21 @@ class WholeBodyEnv:
         command = info.command.replace(
             base_twist=twist, ee_pos=ee_pos, ee_quat=ee_quat, gripper=gripper
         )
-        return command, traj, twist_timer
+        ee_force = jnp.where(expired, self._sample_ee_force(k_ee), info.ee_force)
+        return command, traj, twist_timer, ee_force
+
+    def _sample_ee_force(self, k_ee: jax.Array) -> jax.Array:
+        """(3,) hand force [N]: with `ee_force_prob`, a uniform direction and a magnitude uniform
+        in [0, `ee_force_max`]; else zero (always zero without randomisation). Its own key."""
+        cfg = self.cfg.randomization
+        if not cfg.enabled or cfg.ee_force_max <= 0:
+            return jnp.zeros(3)
+        k_dir, k_mag, k_on = jax.random.split(jax.random.fold_in(k_ee, 3), 3)
+        direction = jax.random.normal(k_dir, (3,))
+        direction = direction / jnp.maximum(jnp.linalg.norm(direction), 1e-6)
+        magnitude = jax.random.uniform(k_mag, (), maxval=cfg.ee_force_max)
+        on = jax.random.uniform(k_on) < cfg.ee_force_prob
+        return jnp.where(on, magnitude, 0.0) * direction
 
     def _sample_gripper(self, k_ee: jax.Array) -> jax.Array:
         """1 (closed) with `gripper_close_prob`, else 0; its own key, so the EE draws stay as before."""

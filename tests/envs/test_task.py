@@ -26,15 +26,20 @@ def env():
 
 @pytest.fixture(scope="module")
 def options_env():
-    """Both sampling options on: every low goal top-down, half the trajectories closed."""
+    """The training options on: every low goal top-down, half the trajectories closed, half with
+    a hand force of up to 20 N."""
     return WholeBodyEnv(
-        TaskConfig(command=CommandConfig(top_down_prob=1.0, gripper_close_prob=0.5))
+        TaskConfig(
+            command=CommandConfig(top_down_prob=1.0, gripper_close_prob=0.5),
+            randomization=RandomizationConfig(ee_force_max=20.0, ee_force_prob=0.5),
+        )
     )
 
 
 def test_vmapped_random_rollout_matches_spec_and_stays_finite(options_env):
-    # With both command-sampling options on, so their reset/step code runs here too.
+    # With the sampling options on, so their reset/step code runs here too.
     env = options_env
+    hand = env.idx.link06_body
     n, steps = 4, 200
     rand_fn = make_randomization_fn(env)
     models, axes = rand_fn(jax.random.PRNGKey(0), n)
@@ -50,11 +55,12 @@ def test_vmapped_random_rollout_matches_spec_and_stays_finite(options_env):
             a = jax.random.uniform(k, (n, env.action_size), minval=-1.0, maxval=1.0)
             s = step(models, s, a)
             out = (s.reward, s.done, s.obs.actor, s.metrics["track/ee_pos_err"])
-            return s, (*out, s.info.command.gripper)
+            hand_force = (s.info.ee_force, s.data.xfrc_applied[:, hand, :3])
+            return s, (*out, s.info.command.gripper, hand_force)
 
         return jax.lax.scan(body, state, jax.random.split(k1, steps))
 
-    state, (reward, done, actor, ee_err, gripper) = rollout(jax.random.PRNGKey(1))
+    state, (reward, done, actor, ee_err, gripper, hand_force) = rollout(jax.random.PRNGKey(1))
     spec = env.observation_spec
     assert state.obs.actor.shape == (n, spec.actor)
     assert state.obs.critic.shape == (n, spec.critic)
@@ -67,6 +73,12 @@ def test_vmapped_random_rollout_matches_spec_and_stays_finite(options_env):
     assert float(done.sum()) > 0
     # gripper_close_prob 0.5: open and closed trajectories both occur.
     assert set(np.unique(np.asarray(gripper))) == {0.0, 1.0}
+    # ee_force: drawn per trajectory (zero or up to 20 N) and applied to the hand in the next step.
+    force, applied = (np.asarray(x) for x in hand_force)
+    norm = np.linalg.norm(force, axis=-1)
+    assert norm.max() <= 20.0 + 1e-4 and (norm == 0).any() and (norm > 1.0).any()
+    live = np.asarray(done[:-1]) == 0  # a terminated env's data is sanitised to zeros
+    np.testing.assert_allclose(applied[1:][live], force[:-1][live], atol=1e-5)
 
 
 @pytest.mark.parametrize("mode", ["arm_only", "whole_body"])
@@ -147,6 +159,8 @@ def test_whole_body_arm_prior_none_is_pure_rl_and_residual_is_bounded(env):
         (lambda: CommandConfig(zero_twist_prob=1.5), "zero_twist_prob"),
         (lambda: CommandConfig(top_down_prob=-0.1), "top_down_prob"),
         (lambda: CommandConfig(gripper_close_prob=2.0), "gripper_close_prob"),
+        (lambda: RandomizationConfig(ee_force_max=-1.0), "ee_force_max"),
+        (lambda: RandomizationConfig(ee_force_prob=1.5), "ee_force_prob"),
         (lambda: CommandLimits(vx=(0.2, 0.8)), "contain 0"),
     ],
 )

@@ -308,6 +308,39 @@ def oblique(heading: float, pitch: float) -> np.ndarray:
     return axis_angle_to_mat([0, 0, 1], heading) @ axis_angle_to_mat([0, 1, 0], pitch)
 
 
+FINGER_BODIES = ("finger_left", "finger_right")
+
+
+def finger_boxes(
+    model: mujoco.MjModel, data: mujoco.MjData
+) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """The colliding finger boxes in the EE site's frame: (centre (3,), rotation (3, 3), half
+    sizes (3,)) each, at the current finger opening."""
+    site = model.site(robot.EE_SITE).id
+    p, R = data.site_xpos[site], data.site_xmat[site].reshape(3, 3)
+    boxes = []
+    for body in FINGER_BODIES:
+        b = model.body(body).id
+        for g in range(model.ngeom):
+            if model.geom_bodyid[g] != b or model.geom_contype[g] == 0:
+                continue
+            if model.geom_type[g] != mujoco.mjtGeom.mjGEOM_BOX:
+                raise ValueError(
+                    f"finger geom {g} of {body!r} is not a box; finger_drop assumes boxes"
+                )
+            Rg = data.geom_xmat[g].reshape(3, 3)
+            boxes.append((R.T @ (data.geom_xpos[g] - p), R.T @ Rg, model.geom_size[g].copy()))
+    if not boxes:
+        raise ValueError(f"no colliding finger geoms on bodies {FINGER_BODIES}")
+    return boxes
+
+
+def finger_drop(boxes, rot: np.ndarray) -> float:
+    """How far [m] the fingers reach below the EE site when the EE has world rotation `rot`."""
+    lowest = min(float((rot @ c)[2] - np.abs((rot @ q)[2]) @ h) for c, q, h in boxes)
+    return -lowest
+
+
 class PickExpert(ScriptedExpert):
     """Pick: above (or behind, along the approach axis), in, close, lift.
 
@@ -322,6 +355,10 @@ class PickExpert(ScriptedExpert):
     approach = 0.12
     standoff: float | None = None
     final_speed: float | None = None  # [m/s] of the last approach (None: the expert's rate)
+    # [m] the finger tips stay this far above the surface the object rests on. The tips reach
+    # 3 cm past the EE site: aiming the site at a small object's centre pressed them into the
+    # table or floor, and a whole-body controller then moved its base against that contact.
+    surface_clearance = 0.008
 
     @property
     def _standoff(self) -> float | None:
@@ -353,25 +390,44 @@ class PickExpert(ScriptedExpert):
         name = o.name
         self._yaw_noise = self.rng.normal(0, 0.05)
         approach = self.approach * self.rng.uniform(0.9, 1.2)
-        # Grasp a bit below the top for tall objects, at the centre for flat ones.
-        dz = max(o.half_height - 0.02, 0.0) * 0.5
+        # Grasp a bit below the top for tall objects, at the centre for flat ones, but high
+        # enough that the finger tips clear the support (`surface_clearance`).
+        centre_dz = max(o.half_height - 0.02, 0.0) * 0.5
+        support_z = o.pos[2] - o.half_height
+        self._dz: float | None = None
+
+        def grasp_dz(m, d) -> float:
+            if self._dz is None:
+                boxes = finger_boxes(m, d)
+                dz = centre_dz
+                for _ in range(2):  # the tilt of an oblique grasp depends on the height
+                    lowest = o.pos[2] + dz - finger_drop(boxes, self._grasp_rot(o, dz))
+                    dz += max(support_z + self.surface_clearance - lowest, 0.0)
+                self._dz = dz
+            return self._dz
 
         def obj_pos(m, d):
             return body_pos(m, d, name) + self.offset * np.array([1, 1, 0])
 
         def pre(m, d):  # back along the approach axis (straight above for top-down)
+            dz = grasp_dz(m, d)
             R = self._grasp_rot(o, dz)
             return obj_pos(m, d) + [0, 0, dz] - R[:, 0] * approach, R
+
+        def grasp(m, d):
+            dz = grasp_dz(m, d)
+            return obj_pos(m, d) + [0, 0, dz], self._grasp_rot(o, dz)
+
+        def lift(m, d):
+            return self._lift_target(m, d), self._grasp_rot(o, grasp_dz(m, d))
 
         walk = [Phase("walk", None, gripper=0.0, tol=None, timeout=4.0, base_tol=0.06)]
         return [
             *(walk if self._standoff is not None else []),
             Phase("above", pre, gripper=0.0, tol=0.02, timeout=4.0),
-            Phase("down", lambda m, d: (obj_pos(m, d) + [0, 0, dz], self._grasp_rot(o, dz)), tol=0.012, timeout=3.0, min_time=0.3,
-                  ee_speed=self.final_speed),
+            Phase("down", grasp, tol=0.012, timeout=3.0, min_time=0.3, ee_speed=self.final_speed),
             Phase("close", None, gripper=1.0, tol=None, timeout=0.6, min_time=0.6),
-            Phase("lift", lambda m, d: (self._lift_target(m, d), self._grasp_rot(o, dz)), tol=0.03, timeout=3.0,
-                  check=lambda m, d: held(m, d, name)),
+            Phase("lift", lift, tol=0.03, timeout=3.0, check=lambda m, d: held(m, d, name)),
         ]  # fmt: skip
 
     def _lift_target(self, m, d):
