@@ -216,8 +216,7 @@ class Args:
     name: str | None = None
     reward: tuple[str, ...] = ()  # RewardScales overrides NAME=VALUE, e.g. tracking_ee_pos_fine=2
     command: tuple[str, ...] = ()  # CommandConfig number overrides NAME=VALUE, e.g. top_down_prob=1
-    # RandomizationConfig number overrides NAME=VALUE, e.g. ee_force_max=20
-    randomization: tuple[str, ...] = ()
+    randomization: tuple[str, ...] = ()  # RandomizationConfig overrides, e.g. ee_force_max=20
     video: bool = True
     progress: bool = True
 
