@@ -419,7 +419,9 @@ class PickExpert(ScriptedExpert):
             return obj_pos(m, d) + [0, 0, dz], self._grasp_rot(o, dz)
 
         def lift(m, d):
-            return self._lift_target(m, d), self._grasp_rot(o, grasp_dz(m, d))
+            return self._lift_target(m, d), self.grasp_rot(m, d)
+
+        self.grasp_rot = lambda m, d: self._grasp_rot(o, grasp_dz(m, d))
 
         walk = [Phase("walk", None, gripper=0.0, tol=None, timeout=4.0, base_tol=0.06)]
         return [
@@ -457,15 +459,23 @@ class TrashExpert(PickExpert):
     standoff = 0.55
     final_speed = 0.08
 
+    carry_top_down = False  # turn the hand top-down on the way to the bin (else keep the grasp's)
+
     def script(self):
         v = self.variant
-        R = top_down(0.0)
         above_bin = np.array([v.bin_xy[0], v.bin_xy[1], v.bin_height + 0.12])
+        phases = self.pick_phases()
+
+        def rot(m, d):
+            return top_down(0.0) if self.carry_top_down else self.grasp_rot(m, d)
+
         return [
-            *self.pick_phases(),
-            Phase("to_bin", lambda m, d: (above_bin, R), tol=0.03, timeout=5.0),
+            *phases,
+            Phase("to_bin", lambda m, d: (above_bin, rot(m, d)), tol=0.03, timeout=5.0),
             Phase("drop", None, gripper=0.0, tol=None, timeout=0.8, min_time=0.8),
-            Phase("away", lambda m, d: (above_bin + [-0.1, 0, 0.1], R), tol=0.04, timeout=2.0),
+            Phase(
+                "away", lambda m, d: (above_bin + [-0.1, 0, 0.1], rot(m, d)), tol=0.04, timeout=2.0
+            ),
         ]
 
 

@@ -80,3 +80,51 @@ def test_shelf_retry_aims_at_where_the_object_is_now():
     after = go_in.target(model, data)[0]
     np.testing.assert_allclose(after - before, [0.0, 0.05, 0.0], atol=1e-9)
     np.testing.assert_allclose(aim[1:], after[1:])  # "front" lines up with the new grasp point
+
+
+def test_finger_drop_on_hand_made_rotations():
+    from wbc.teleop.experts import FORWARD, finger_drop, top_down
+
+    # One finger box 3 cm long along the EE x axis (the approach), 8 mm thick, 12 mm tall,
+    # centred on the site: pointing down it reaches 3 cm below; pointing forward, 12 mm.
+    boxes = [(np.zeros(3), np.eye(3), np.array([0.03, 0.008, 0.012]))]
+    np.testing.assert_allclose(finger_drop(boxes, top_down(0.4)), 0.03, atol=1e-12)
+    np.testing.assert_allclose(finger_drop(boxes, FORWARD), 0.012, atol=1e-12)
+    # A box centred 2 cm ahead of the site, pointing down: 5 cm.
+    ahead = [(np.array([0.02, 0.0, 0.0]), np.eye(3), np.array([0.03, 0.008, 0.012]))]
+    np.testing.assert_allclose(finger_drop(ahead, top_down(0.0)), 0.05, atol=1e-12)
+
+
+@pytest.mark.parametrize("task", ["tabletop_grasp", "ground_grasp"])
+def test_grasp_target_keeps_the_finger_tips_above_the_support(task):
+    from wbc.teleop.experts import finger_boxes, finger_drop
+
+    scene = make_scene(task)
+    variant = scene.sample(0, "id")
+    model, data = scene.build(variant)
+    scene.reset(model, data, variant)
+    expert = make_expert(scene, variant, expert_config_for(_Walker()), seed=0)
+    expert.reset(model, data)
+    down = next(p for p in expert.phases if p.name == "down")
+    pos, rot = down.target(model, data)
+    obj = variant.obj(variant.target)
+    support = obj.pos[2] - obj.half_height
+    lowest = pos[2] - finger_drop(finger_boxes(model, data), rot)
+    assert lowest >= support + expert.surface_clearance - 1e-9
+    # The real fingers reach 3 cm past the site: a top-down tabletop grasp aimed at the 5 cm
+    # cube's centre would put the tips 5 mm into the table.
+    if task == "tabletop_grasp":
+        assert pos[2] > obj.pos[2] + 0.005
+
+
+def test_trash_carry_keeps_the_grasp_orientation():
+    scene = make_scene("trash_pickup")
+    variant = scene.sample(0, "id")
+    model, data = scene.build(variant)
+    scene.reset(model, data, variant)
+    expert = make_expert(scene, variant, expert_config_for(_Walker()), seed=0)
+    expert.reset(model, data)
+    phases = {p.name: p for p in expert.phases}
+    _, grasp_rot = phases["down"].target(model, data)
+    _, carry_rot = phases["to_bin"].target(model, data)
+    np.testing.assert_allclose(carry_rot, grasp_rot)  # no wrist turn with the item in the jaws
