@@ -2,6 +2,7 @@
 
     python experiments/bench_env.py --num-envs 1024 --steps 100        # one JSON line per N
     python experiments/bench_env.py --num-envs 1024,4096,8192 --json   # GPU sweep
+    python experiments/bench_env.py --num-envs 8192 --ls-iterations 8,2  # solver settings sweep
 
 Compile time is excluded (one warm-up call of the same jitted scan). Random actions, domain
 randomisation on (one model per env), auto-reset not included (raw env speed). `--physics-only`
@@ -33,6 +34,9 @@ class Args:
     json: bool = True
     physics_only: bool = False  # time only the mjx.step substeps (task code excluded)
     out: str | None = None  # also append JSON lines here (default: $OUT/bench_env.jsonl if set)
+    # comma-separated solver line-search caps (default: the training task's); see
+    # docs/SOLVER_FIDELITY.md for which settings keep the trajectories
+    ls_iterations: str | None = None
 
 
 def bench(
@@ -93,18 +97,26 @@ def bench(
 
 
 def main(args: Args) -> list[dict]:
-    env = WholeBodyEnv(TaskConfig(mode=args.mode))  # type: ignore[arg-type]
+    base = TaskConfig(mode=args.mode)  # type: ignore[arg-type]
+    caps = (
+        [int(x) for x in args.ls_iterations.split(",")]
+        if args.ls_iterations
+        else [base.solver.ls_iterations]
+    )
     out = args.out or (
         os.path.join(os.environ["OUT"], "bench_env.jsonl") if "OUT" in os.environ else None
     )
     results = []
-    for n in [int(x) for x in args.num_envs.split(",")]:
-        r = bench(env, n, args.steps, args.repeats, args.physics_only)
-        results.append(r)
-        print(json.dumps(r), flush=True)
-        if out:
-            with open(out, "a") as f:
-                f.write(json.dumps(r) + "\n")
+    for cap in caps:
+        solver = dataclasses.replace(base.solver, ls_iterations=cap)
+        env = WholeBodyEnv(dataclasses.replace(base, solver=solver))
+        for n in [int(x) for x in args.num_envs.split(",")]:
+            r = bench(env, n, args.steps, args.repeats, args.physics_only)
+            results.append(r)
+            print(json.dumps(r), flush=True)
+            if out:
+                with open(out, "a") as f:
+                    f.write(json.dumps(r) + "\n")
     return results
 
 
