@@ -95,15 +95,15 @@ def test_finger_drop_on_hand_made_rotations():
     np.testing.assert_allclose(finger_drop(ahead, top_down(0.0)), 0.05, atol=1e-12)
 
 
-@pytest.mark.parametrize("task", ["tabletop_grasp", "ground_grasp"])
-def test_grasp_target_keeps_the_finger_tips_above_the_support(task):
+@pytest.mark.parametrize("task, seed", [("tabletop_grasp", 1), ("ground_grasp", 0)])
+def test_grasp_target_keeps_the_finger_tips_above_the_support(task, seed):
     from wbc.teleop.experts import finger_boxes, finger_drop
 
     scene = make_scene(task)
-    variant = scene.sample(0, "id")
+    variant = scene.sample(seed, "id")
     model, data = scene.build(variant)
     scene.reset(model, data, variant)
-    expert = make_expert(scene, variant, expert_config_for(_Walker()), seed=0)
+    expert = make_expert(scene, variant, expert_config_for(_Walker()), seed=seed)
     expert.reset(model, data)
     down = next(p for p in expert.phases if p.name == "down")
     pos, rot = down.target(model, data)
@@ -111,10 +111,11 @@ def test_grasp_target_keeps_the_finger_tips_above_the_support(task):
     support = obj.pos[2] - obj.half_height
     lowest = pos[2] - finger_drop(finger_boxes(model, data), rot)
     assert lowest >= support + expert.surface_clearance - 1e-9
-    # The real fingers reach 3 cm past the site: a top-down tabletop grasp aimed at the 5 cm
-    # cube's centre would put the tips 5 mm into the table.
+    # The real fingers reach 3 cm past the site: a top-down grasp of this 5 cm cube aimed 2.5 mm
+    # above its centre (the old target) put the tips 2.5 mm into the table; now 8 mm above it.
     if task == "tabletop_grasp":
-        assert pos[2] > obj.pos[2] + 0.005
+        assert obj.half_height == 0.025
+        np.testing.assert_allclose(pos[2] - obj.pos[2], 0.0025 + 0.0105, atol=2e-3)
 
 
 def test_trash_carry_keeps_the_grasp_orientation():
