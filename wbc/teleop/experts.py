@@ -421,6 +421,7 @@ class PickExpert(ScriptedExpert):
         def lift(m, d):
             return self._lift_target(m, d), self.grasp_rot(m, d)
 
+        # (model, data) -> the grasp's hand rotation, for the phases after the pick (carrying).
         self.grasp_rot = lambda m, d: self._grasp_rot(o, grasp_dz(m, d))
 
         walk = [Phase("walk", None, gripper=0.0, tol=None, timeout=4.0, base_tol=0.06)]
