@@ -220,3 +220,26 @@ def test_cli_rejects_bad_run_dirs(tmp_path, capsys):
     assert "is not a directory" in capsys.readouterr().err
     assert script.main([str(tmp_path)]) == 2
     assert "not a train_wbc run directory" in capsys.readouterr().err
+
+
+def test_grid_episodes_carry_no_hand_force():
+    """A policy trained with hand forces (`ee_force_max`) is evaluated without them."""
+    from wbc.evaluate import fix_command
+    from wbc.task import RandomizationConfig
+
+    task = dataclasses.replace(
+        TaskConfig().smoke(),
+        randomization=RandomizationConfig(ee_force_max=20.0, ee_force_prob=1.0),
+    )
+    env = WholeBodyEnv(eval_task(task, CFG, "arm_only"))
+    state = jax.jit(env.reset)(jax.random.PRNGKey(0))
+    assert float(jnp.linalg.norm(state.info.ee_force)) > 0  # training draws a force
+    fixed = fix_command(
+        env,
+        state,
+        jnp.zeros(3),
+        state.info.command.ee_pos,
+        state.info.command.ee_quat,
+        jnp.array(1e9),
+    )
+    np.testing.assert_array_equal(np.asarray(fixed.info.ee_force), 0.0)
