@@ -308,9 +308,6 @@ def oblique(heading: float, pitch: float) -> np.ndarray:
     return axis_angle_to_mat([0, 0, 1], heading) @ axis_angle_to_mat([0, 1, 0], pitch)
 
 
-FINGER_BODIES = ("finger_left", "finger_right")
-
-
 def finger_boxes(
     model: mujoco.MjModel, data: mujoco.MjData
 ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
@@ -319,8 +316,9 @@ def finger_boxes(
     site = model.site(robot.EE_SITE).id
     p, R = data.site_xpos[site], data.site_xmat[site].reshape(3, 3)
     boxes = []
-    for body in FINGER_BODIES:
-        b = model.body(body).id
+    for joint in robot.FINGER_JOINTS:
+        b = model.jnt_bodyid[model.joint(joint).id]  # the body each finger joint moves
+        body = model.body(b).name
         for g in range(model.ngeom):
             if model.geom_bodyid[g] != b or model.geom_contype[g] == 0:
                 continue
@@ -331,7 +329,7 @@ def finger_boxes(
             Rg = data.geom_xmat[g].reshape(3, 3)
             boxes.append((R.T @ (data.geom_xpos[g] - p), R.T @ Rg, model.geom_size[g].copy()))
     if not boxes:
-        raise ValueError(f"no colliding finger geoms on bodies {FINGER_BODIES}")
+        raise ValueError(f"no colliding finger geoms on the bodies of {robot.FINGER_JOINTS}")
     return boxes
 
 
