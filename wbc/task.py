@@ -280,9 +280,7 @@ class WBCInfo:
     history: jax.Array  # (obs_history, frame_size)
     step: jax.Array  # () int
     push_timer: jax.Array  # () [s]
-    ee_force: (
-        jax.Array
-    )  # (3,) [N] world-frame force on the hand (`RandomizationConfig.ee_force_max`)
+    ee_force: jax.Array  # (3,) [N] world-frame force on the hand (RandomizationConfig)
     key: jax.Array
 
 
@@ -448,10 +446,8 @@ class WholeBodyEnv:
             .set(gripper_target)
         )
         data = self._maybe_push(data, info, k_push)
-        data = data.replace(
-            ctrl=ctrl,
-            xfrc_applied=data.xfrc_applied.at[self.idx.link06_body, :3].set(info.ee_force),
-        )
+        data = self._apply_ee_force(data, info)
+        data = data.replace(ctrl=ctrl)
         data = self.physics(model, data)
         kin = self._kinematics(model, data)
 
@@ -573,6 +569,18 @@ class WholeBodyEnv:
         push = jnp.where(info.push_timer <= 0, push, 0.0)
         i = self.idx.root_qvel
         return data.replace(qvel=data.qvel.at[i : i + 2].add(push))
+
+    @property
+    def _ee_force_on(self) -> bool:
+        cfg = self.cfg.randomization
+        return cfg.enabled and cfg.ee_force_max > 0
+
+    def _apply_ee_force(self, data, info: WBCInfo) -> mjx.Data:
+        if not self._ee_force_on:  # the force is always zero: leave xfrc_applied alone
+            return data
+        return data.replace(
+            xfrc_applied=data.xfrc_applied.at[self.idx.link06_body, :3].set(info.ee_force)
+        )
 
     def _kinematics(self, model, data) -> Kinematics:
         idx, c = self.idx, self.cfg.command
@@ -872,9 +880,9 @@ class WholeBodyEnv:
     def _sample_ee_force(self, k_ee: jax.Array) -> jax.Array:
         """(3,) hand force [N]: with `ee_force_prob`, a uniform direction and a magnitude uniform
         in [0, `ee_force_max`]; else zero (always zero without randomisation). Its own key."""
-        cfg = self.cfg.randomization
-        if not cfg.enabled or cfg.ee_force_max <= 0:
+        if not self._ee_force_on:
             return jnp.zeros(3)
+        cfg = self.cfg.randomization
         k_dir, k_mag, k_on = jax.random.split(jax.random.fold_in(k_ee, 3), 3)
         direction = jax.random.normal(k_dir, (3,))
         direction = direction / jnp.maximum(jnp.linalg.norm(direction), 1e-6)
