@@ -264,19 +264,12 @@ def main(args: Args) -> Path:
         cfg = dataclasses.replace(
             cfg, task=dataclasses.replace(cfg.task, mode=args.mode), name=f"{cfg.name}-{args.mode}"
         )
-    if args.reward:
-        reward = override_scalars(cfg.task.reward, args.reward, "--reward")
-        cfg = dataclasses.replace(cfg, task=dataclasses.replace(cfg.task, reward=reward))
-    if args.command:
-        command = override_scalars(cfg.task.command, args.command, "--command")
-        cfg = dataclasses.replace(cfg, task=dataclasses.replace(cfg.task, command=command))
-    if args.randomization:
-        randomization = override_scalars(
-            cfg.task.randomization, args.randomization, "--randomization"
-        )
-        cfg = dataclasses.replace(
-            cfg, task=dataclasses.replace(cfg.task, randomization=randomization)
-        )
+    # --reward / --command / --randomization NAME=VALUE: numbers of the TaskConfig field so named.
+    for field in ("reward", "command", "randomization"):
+        items = getattr(args, field)
+        if items:
+            section = override_scalars(getattr(cfg.task, field), items, f"--{field}")
+            cfg = dataclasses.replace(cfg, task=dataclasses.replace(cfg.task, **{field: section}))
     if args.name:
         cfg = dataclasses.replace(cfg, name=args.name)
     cfg = dataclasses.replace(cfg, max_minutes=args.max_minutes, video=args.video)
