@@ -94,6 +94,14 @@ def feet_off_ground(foot_contact: jax.Array, moving: jax.Array) -> jax.Array:
     return jnp.sum(1.0 - foot_contact, axis=-1) * (1.0 - moving)
 
 
+def ee_still(ee_vel_world: jax.Array, holding: jax.Array) -> jax.Array:
+    """|v_EE|^2 in the world while a still hand is asked for: the EE goal is held and no twist
+    is commanded (`holding` 0/1). The EE goal lives in a frame attached to the trunk, so tracking
+    it leaves the base free to sway the hand in the world; a grasp needs the hand still there.
+    """
+    return jnp.sum(jnp.square(ee_vel_world), axis=-1) * holding
+
+
 def collisions(penetration: jax.Array) -> jax.Array:
     """Number of body parts in collision; `penetration` (..., K) > 0 where part k collides."""
     return jnp.sum((penetration > 0).astype(jnp.float32), axis=-1)

@@ -81,6 +81,11 @@ class RewardScales:
     # model has no self-contacts, and the scenes' full model stops hip abduction at ~0.45 rad
     # there, a gap that left wbc-v2 (trained without this term) 2-4 cm above floor targets.
     thigh_clearance: float = -2.0
+    # World-frame EE speed^2 while the EE goal is held under a zero twist (`ee_still`). The goal's
+    # frame moves with the trunk, so the tracking terms let the base sway the hand 3-6 cm in the
+    # world (wbc-v4 in free air), which pushes objects before the jaws close. 0 = off (wbc-v5 and
+    # older were trained without it).
+    ee_still: float = 0.0
     alive: float = 0.5
     termination: float = -50.0
 
@@ -467,7 +472,15 @@ class WholeBodyEnv:
         done = (terminated | truncated).astype(jnp.float32)
 
         terms = self._reward_terms(
-            kin, info, action, data, air_time, first_contact, moving, terminated.astype(jnp.float32)
+            kin,
+            kin0,
+            info,
+            action,
+            data,
+            air_time,
+            first_contact,
+            moving,
+            terminated.astype(jnp.float32),
         )
         reward = (
             sum(getattr(cfg.reward, name) * terms[name] for name in reward_term_names())
@@ -728,8 +741,13 @@ class WholeBodyEnv:
         per = 4 if self.mj_model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL else 1
         self._contact_rows = np.arange(nefc - 4 * per, nefc)
 
-    def _reward_terms(self, kin, info, action, data, air_time, first_contact, moving, terminated):
+    def _reward_terms(
+        self, kin, kin0, info, action, data, air_time, first_contact, moving, terminated
+    ):
         sh, cmd = self.cfg.shape, info.command
+        # Mean EE velocity over the control step, and whether a still hand was asked for.
+        ee_vel = (kin.ee_pos_world - kin0.ee_pos_world) / self.cfg.ctrl_dt
+        holding = (info.ee_traj.t >= info.ee_traj.duration).astype(jnp.float32) * (1.0 - moving)
         ee_ang = rot.rotation_angle(kin.ee_rot_frame, rot.quat_to_mat(cmd.ee_quat))
         torque = data.actuator_force[self._joint_ctrl]
         q = jnp.concatenate([kin.leg_q, kin.arm_q])
@@ -757,6 +775,7 @@ class WholeBodyEnv:
             "feet_off_ground": R.feet_off_ground(kin.foot_contact, moving),
             "collisions": R.collisions(kin.penetration),
             "thigh_clearance": R.collisions(kin.thigh_penetration),
+            "ee_still": R.ee_still(ee_vel, holding),
             "alive": R.alive(terminated),
             "termination": terminated,
         }

@@ -59,3 +59,9 @@ def test_feet_off_ground_counts_lifted_feet_only_when_standing():
     assert float(R.feet_off_ground(contact, jnp.array(0.0))) == 1.0
     assert float(R.feet_off_ground(contact, jnp.array(1.0))) == 0.0
     assert float(R.feet_off_ground(jnp.ones(4), jnp.array(0.0))) == 0.0
+
+
+def test_ee_still_is_squared_world_speed_only_while_holding():
+    v = jnp.array([0.1, -0.2, 0.2])  # |v|^2 = 0.09
+    assert float(R.ee_still(v, jnp.array(1.0))) == pytest.approx(0.09)
+    assert float(R.ee_still(v, jnp.array(0.0))) == 0.0

@@ -12,6 +12,7 @@ from wbc.command import CommandLimits
 from wbc.task import (
     CommandConfig,
     RandomizationConfig,
+    RewardScales,
     TaskConfig,
     WholeBodyEnv,
     make_randomization_fn,
@@ -197,6 +198,43 @@ def test_gripper_commands_follow_gripper_close_prob(env, options_env):
     closed = np.asarray(jax.vmap(options_env._sample_gripper)(keys))
     assert set(np.unique(closed)) == {0.0, 1.0} and 0.4 < closed.mean() < 0.6
     # Reset and step put it into the command: checked in the vmapped rollout test.
+
+
+def test_ee_still_charges_the_hand_speed_in_the_world_during_held_goals_only():
+    """The term is |EE displacement / ctrl_dt|^2 over the step, gated on a held goal (its
+    trajectory done) and a zero twist; here half the twists are zero and goals hold 1-2 s."""
+    cfg = TaskConfig(
+        randomization=RandomizationConfig(enabled=False),
+        command=CommandConfig(
+            zero_twist_prob=0.5, ee_traj_seconds=(0.4, 0.4), ee_hold_seconds=(1.0, 2.0)
+        ),
+    )
+    env = WholeBodyEnv(cfg)
+    site = env.idx.ee_site
+    n, steps = 4, 120
+
+    @jax.jit
+    def rollout(key):
+        k0, k1 = jax.random.split(key)
+        state = jax.vmap(env.reset)(jax.random.split(k0, n))
+
+        def body(s, k):
+            a = jax.random.uniform(k, (n, env.action_size), minval=-0.3, maxval=0.3)
+            s2 = jax.vmap(env.step)(s, a)
+            held = s.info.ee_traj.t >= s.info.ee_traj.duration
+            still = jnp.linalg.norm(s.info.command.base_twist, axis=-1) <= 0.1
+            moved = s2.data.site_xpos[:, site] - s.data.site_xpos[:, site]
+            return s2, (s2.metrics["reward/ee_still"], held & still, moved, s2.done)
+
+        return jax.lax.scan(body, state, jax.random.split(k1, steps))
+
+    term, gate, moved, done = (np.asarray(x) for x in rollout(jax.random.PRNGKey(3))[1])
+    live = done == 0  # a reset step compares against the new episode's pose
+    expected = np.sum(np.square(moved / cfg.ctrl_dt), axis=-1) * gate
+    np.testing.assert_allclose(term[live], expected[live], rtol=1e-4, atol=1e-6)
+    assert gate.any() and (~gate).any()  # both cases occurred
+    assert (term[live & gate] > 0).any() and not term[~gate].any()
+    assert RewardScales().ee_still == 0.0  # off by default: earlier training runs unchanged
 
 
 def test_unknown_reward_term_is_a_type_error():
