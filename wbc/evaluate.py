@@ -21,7 +21,9 @@ With `pushes=True` the whole grid runs a second time with the task's push (Rando
 fall rate under pushes only, so tracking errors are those of unperturbed episodes.
 
 Tracking errors are per-episode means over the last `measure_seconds` (after settling), over the
-steps before any termination; the median / p90 are across episodes. A fallen episode counts in
+steps before any termination; the EE's world sway is, per reach episode, the RMS distance of the
+world EE position from its mean over that window (the goal's frame moves with the trunk, so a
+small frame error can hide a hand that wanders in the world, which is what a grasp feels); the median / p90 are across episodes. A fallen episode counts in
 the fall rate, and in the tracking statistics only with the steps before it fell. Physics is the
 nominal model (no dynamics randomisation), observation noise is the task's.
 
@@ -295,6 +297,7 @@ class Trace:
       terminated: 1 where the env terminated (fall, self-collision, non-finite physics).
       cmd_ee_pos: (T, N, 3) the command the step was scored against.
       cmd_twist: (T, N, 3).
+      ee_world_pos: (T, N, 3) EE site position in the world [m].
     """
 
     ee_pos_err: jax.Array
@@ -306,6 +309,7 @@ class Trace:
     terminated: jax.Array
     cmd_ee_pos: jax.Array
     cmd_twist: jax.Array
+    ee_world_pos: jax.Array
 
 
 def rollout_grid(
@@ -347,6 +351,7 @@ def rollout_grid(
             terminated=nxt.done * (1.0 - nxt.truncated),
             cmd_ee_pos=cmd.ee_pos,
             cmd_twist=cmd.base_twist,
+            ee_world_pos=nxt.data.site_xpos[:, env.idx.ee_site],
         )
         return nxt, rec
 
@@ -445,6 +450,8 @@ class ModeResult:
         terminated before the window).
       reach_err_cm: per unpushed reach episode, mean EE position error over the window [cm].
       wall_s: seconds to compile and run this mode.
+      ee_sway_cm: reach-set RMS distance of the world EE position from its window mean [cm];
+        None in results written before it was measured.
     """
 
     mode: str
@@ -461,6 +468,17 @@ class ModeResult:
     reached_z: tuple[float, ...]
     reach_err_cm: tuple[float, ...]
     wall_s: float = math.nan
+    ee_sway_cm: Stat | None = None
+
+
+def _window_sway(pos: np.ndarray, alive: np.ndarray, window: int) -> np.ndarray:
+    """(T, N, 3) -> (N,) RMS distance from the mean position over the last `window` alive steps."""
+    x, a = pos[-window:], alive[-window:, :, None]
+    count = a.sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = (x * a).sum(axis=0) / np.maximum(count, 1)
+        msd = (np.square(x - mean) * a).sum(axis=(0, 2)) / np.maximum(count[:, 0], 1)
+    return np.where(count[:, 0] > 0, np.sqrt(msd), np.nan)
 
 
 def _window_means(x: np.ndarray, alive: np.ndarray, window: int) -> np.ndarray:
@@ -509,6 +527,7 @@ def summarize(
         reached_z=tuple(float(z) for z in means["ee_world_z"][reach]),
         reach_err_cm=tuple(float(e) * 100.0 for e in means["ee_pos_err"][reach]),
         wall_s=wall_s,
+        ee_sway_cm=Stat.of(_window_sway(trace["ee_world_pos"], alive, window)[reach], 100.0),
     )
 
 
@@ -659,8 +678,8 @@ def result_from_dict(d: Mapping[str, Any]) -> EvalResult:
     modes = []
     for m in d["modes"]:
         m = dict(m)
-        for k in ("ee_pos_err_cm", "ee_ori_err_deg", "vx_err", "yaw_rate_err"):
-            m[k] = stat(m[k])
+        for k in ("ee_pos_err_cm", "ee_ori_err_deg", "vx_err", "yaw_rate_err", "ee_sway_cm"):
+            m[k] = stat(m.get(k))
         for k in ("commanded_z", "reached_z", "reach_err_cm"):
             m[k] = tuple(_nan(v) for v in m[k])
         m["wall_s"] = _nan(m.get("wall_s"))
@@ -738,14 +757,16 @@ def markdown_table(result: EvalResult | Sequence[ModeResult]) -> str:
     push = next((m.push_velocity for m in modes), math.nan)
     lines += [
         "| mode | controller | EE pos err median / p90 [cm] | EE ori err median / p90 [deg] "
+        "| EE world sway median / p90 [cm] "
         "| vx err median / p90 [m/s] | yaw-rate err median / p90 [rad/s] | falls "
         f"| falls, pushes ≤ {_fmt(push, 2)} m/s | episodes |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for m in modes:
         lines.append(
             f"| {m.mode} | {m.controller} | {_fmt_stat(m.ee_pos_err_cm, 1)} "
-            f"| {_fmt_stat(m.ee_ori_err_deg, 1)} | {_fmt_stat(m.vx_err, 3)} "
+            f"| {_fmt_stat(m.ee_ori_err_deg, 1)} | {_fmt_stat(m.ee_sway_cm, 1)} "
+            f"| {_fmt_stat(m.vx_err, 3)} "
             f"| {_fmt_stat(m.yaw_rate_err, 3)} | {_pct(m.fall_rate)} "
             f"| {_pct(m.fall_rate_pushed)} | {m.episodes} |"
         )

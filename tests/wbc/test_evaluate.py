@@ -21,6 +21,7 @@ from wbc.evaluate import (
     EvalResult,
     ModeResult,
     Stat,
+    _window_sway,
     eval_task,
     load_result,
     make_grid,
@@ -140,8 +141,21 @@ def test_summary_of_arm_only(env, rollout):
     expected = trace["ee_pos_err"][-window:, unpushed].mean(axis=0) * 100
     np.testing.assert_allclose(res.reach_err_cm, expected, rtol=1e-5)
     assert res.ee_pos_err_cm.median == pytest.approx(np.median(expected), rel=1e-5)
+    pos = trace["ee_world_pos"][-window:, unpushed]
+    sway = np.sqrt(np.square(pos - pos.mean(axis=0)).sum(axis=-1).mean(axis=0)) * 100
+    assert res.ee_sway_cm.median == pytest.approx(np.median(sway), rel=1e-4)
     # With the legs standing, the gripper cannot get down to a target at the floor.
     assert res.reached_z[0] > 0.2
+
+
+def test_window_sway_is_rms_distance_from_the_mean_over_alive_steps():
+    # Episode 0 alternates +-1 cm in x: RMS 1 cm. Episode 1 sits still, then jumps after it died.
+    pos = np.zeros((4, 2, 3))
+    pos[:, 0, 0] = [0.01, -0.01, 0.01, -0.01]
+    pos[3, 1] = [5.0, 5.0, 5.0]
+    alive = np.array([[1, 1], [1, 1], [1, 1], [1, 0]], float)
+    np.testing.assert_allclose(_window_sway(pos, alive, 4), [0.01, 0.0], atol=1e-12)
+    assert np.isnan(_window_sway(pos, np.zeros((4, 2)), 4)).all()
 
 
 def _hand_made() -> EvalResult:
@@ -162,6 +176,7 @@ def _hand_made() -> EvalResult:
             commanded_z=z,
             reached_z=reached,
             reach_err_cm=err,
+            ee_sway_cm=None if vx is None else Stat(median=1.5, p90=3.0, n=6),
         )
 
     modes = (
@@ -185,7 +200,8 @@ def test_markdown_table():
     arm = next(line for line in lines if line.startswith("| arm_only |"))
     assert "| 2.0 / 2.5 |" in wb  # median / p90 of (2, 3, 1, 1, 2, 2)
     assert "| 0.050 / 0.100 |" in wb and "25.0 %" in wb
-    assert arm.count("n/a") == 2  # no walk set: vx and yaw-rate
+    assert "| 1.5 / 3.0 |" in wb  # EE world sway
+    assert arm.count("n/a") == 3  # no walk set (vx, yaw-rate); sway left out
     ground = next(line for line in lines if line.startswith("| 0.05 |"))
     assert "2.5 / 0.07" in ground and "40.0 / 0.45" in ground  # the NaN episode is left out
     assert "iteration 7" in md and "pushes ≤ 0.50 m/s" in md
