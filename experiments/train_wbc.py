@@ -4,6 +4,8 @@
     python experiments/train_wbc.py --preset smoke    # CPU, < 3 min: checkpoint, metrics, plots, video
     python experiments/train_wbc.py --preset full     # the long GPU schedule
     python experiments/train_wbc.py --resume runs/wbc/<run>   # continue a killed run (same config)
+    python experiments/train_wbc.py --preset full --init-from checkpoints/wbc --reward ee_still=-20
+        # a new run that starts from a trained policy (fine-tuning with other rewards / commands)
 
 Outputs go to `runs/wbc/<timestamp>-<name>/`: config.json, metrics.jsonl, tb/ (tensorboard),
 checkpoints/ (orbax), plots/*.png, rollout.mp4. Evaluate with `experiments/eval_wbc.py RUN_DIR`.
@@ -49,6 +51,9 @@ class TrainWBCConfig:
     max_minutes: float | None = None
     video: bool = True
     video_seconds: float = 6.0
+    # A run directory (or a shipped folder such as checkpoints/wbc) whose policy (params and
+    # normaliser) starts this run; None: fresh networks.
+    init_from: str | None = None
 
 
 def full() -> TrainWBCConfig:
@@ -136,6 +141,7 @@ def run(cfg: TrainWBCConfig, *, resume: str | None = None, progress: bool = True
             task=config_from_dict(TaskConfig, saved["run"]["task"]),
             ppo=PPOConfig.from_dict(saved["ppo"]),
             name=saved["run"].get("name", cfg.name),
+            init_from=saved.get("init_from"),
         )
     else:
         run_dir = Path(cfg.run_root) / f"{time.strftime('%Y%m%d-%H%M%S')}-{cfg.name}"
@@ -176,6 +182,7 @@ def run(cfg: TrainWBCConfig, *, resume: str | None = None, progress: bool = True
         randomization_fn=make_randomization_fn(env),
         run_config=run_config,
         deadline=deadline,
+        init_from=cfg.init_from,
     )
     done = int(result.state.iteration)
     if done < cfg.ppo.num_iterations:
@@ -207,6 +214,7 @@ class Args:
 
     preset: Preset = "default"
     resume: str | None = None  # a run directory to continue
+    init_from: str | None = None  # a run (or checkpoints/wbc) whose policy starts a new run
     mode: Mode | None = None  # whole_body | decoupled (arm_only has nothing to learn)
     num_envs: int | None = None
     total_env_steps: int | None = None
@@ -272,7 +280,11 @@ def main(args: Args) -> Path:
             cfg = dataclasses.replace(cfg, task=dataclasses.replace(cfg.task, **{field: section}))
     if args.name:
         cfg = dataclasses.replace(cfg, name=args.name)
-    cfg = dataclasses.replace(cfg, max_minutes=args.max_minutes, video=args.video)
+    if args.init_from is not None and args.resume is not None:
+        raise ValueError("--init-from starts a new run; --resume continues one: pass only one")
+    cfg = dataclasses.replace(
+        cfg, max_minutes=args.max_minutes, video=args.video, init_from=args.init_from
+    )
     return run(cfg, resume=args.resume, progress=args.progress)
 
 

@@ -29,3 +29,10 @@ def test_command_overrides_take_number_fields_only():
         override_scalars(base, ("ee_radius=1",), "--command")
     with pytest.raises(ValueError, match="not in \\[0, 1\\]"):  # the config's own check
         override_scalars(base, ("top_down_prob=3",), "--command")
+
+
+def test_init_from_and_resume_are_exclusive():
+    from experiments.train_wbc import Args, main
+
+    with pytest.raises(ValueError, match="--init-from starts a new run"):
+        main(Args(preset="smoke", init_from="checkpoints/wbc", resume="runs/wbc/x"))

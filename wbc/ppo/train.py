@@ -53,7 +53,13 @@ from jax.sharding import PartitionSpec as P
 
 from envs.base import Env
 from envs.wrappers import RandomizationFn, TrainingEnv, TrainingState, wrap_for_training
-from wbc.checkpoint import Checkpointer, read_config, write_config
+from wbc.checkpoint import (
+    Checkpointer,
+    PolicyCheckpoint,
+    load_policy,
+    read_config,
+    write_config,
+)
 from wbc.networks import PPONetworks, make_networks
 from wbc.ppo.config import PPOConfig
 from wbc.ppo.losses import PPOBatch, compute_gae, ppo_loss
@@ -144,6 +150,54 @@ def init_train_state(
         learning_rate=jnp.asarray(cfg.learning_rate, jnp.float32),
         iteration=jnp.zeros((), jnp.int32),
     )
+
+
+def warm_start(
+    state: TrainState, init: PolicyCheckpoint, opt: optax.GradientTransformation
+) -> TrainState:
+    """`state` with the params and normaliser of `init` and a fresh optimiser state for them.
+
+    The iteration, learning rate, env state and RNG stay as initialised: a new run that starts
+    from a trained policy (fine-tuning with other rewards, commands or randomisation).
+
+    Raises:
+      ValueError: the checkpoint's networks or observation sizes differ from this run's (every
+        mismatching leaf is named), or its normaliser settings differ.
+    """
+
+    def shapes(tree) -> dict[str, tuple[int, ...]]:
+        return {
+            jax.tree_util.keystr(k): np.shape(v)
+            for k, v in jax.tree_util.tree_flatten_with_path(tree)[0]
+        }
+
+    run, ckpt = shapes(state.params), shapes(init.params)
+    mismatch = [
+        f"params{k}: run {run.get(k, 'absent')}, checkpoint {ckpt.get(k, 'absent')}"
+        for k in sorted(run.keys() | ckpt.keys())
+        if run.get(k) != ckpt.get(k)
+    ]
+    for part in ("actor", "critic"):
+        n_run = getattr(state.normalizer, part).mean.shape
+        n_ckpt = np.shape(getattr(init.normalizer, part).mean)
+        if n_run != n_ckpt:
+            mismatch.append(f"{part} observation size: run {n_run}, checkpoint {n_ckpt}")
+    if mismatch:
+        raise ValueError(
+            "init_from: the checkpoint does not fit this run's networks / observations: "
+            + "; ".join(mismatch[:8])
+            + (f" (+{len(mismatch) - 8} more)" if len(mismatch) > 8 else "")
+        )
+    if (init.normalizer.enabled, init.normalizer.clip) != (
+        state.normalizer.enabled,
+        state.normalizer.clip,
+    ):
+        raise ValueError(
+            f"init_from: normaliser enabled/clip {init.normalizer.enabled}/{init.normalizer.clip} "
+            f"differ from the run's {state.normalizer.enabled}/{state.normalizer.clip}"
+        )
+    params = jax.tree.map(lambda x, ref: jnp.asarray(x, ref.dtype), init.params, state.params)
+    return state.replace(params=params, opt_state=opt.init(params), normalizer=init.normalizer)
 
 
 def adapt_learning_rate(lr: jax.Array, kl: jax.Array, cfg: PPOConfig) -> jax.Array:
@@ -521,6 +575,7 @@ def train(
     run_config: Mapping[str, Any] | None = None,
     mesh: Mesh | None = None,
     deadline: float | None = None,
+    init_from: str | Path | None = None,
 ) -> TrainResult:
     """Train a PPO policy on `env`, logging and checkpointing into `run_dir`.
 
@@ -537,6 +592,9 @@ def train(
       mesh: 1-D device mesh with axis "env" (default: all devices).
       deadline: wall-clock time (`time.time()`) at which the run stops early: the iteration
         that passes it is evaluated (if evaluations are on), checkpointed and logged as the last.
+      init_from: a run directory (or a shipped checkpoint folder such as `checkpoints/wbc`) whose
+        latest policy item (params + normaliser) starts a new run (`warm_start`); recorded in
+        `config.json`. Ignored when resuming (the run's own checkpoint is restored).
 
     Returns:
       A `TrainResult`.
@@ -544,6 +602,7 @@ def train(
     Raises:
       NonFiniteError: the loss or params went NaN/inf (the message names the iteration).
       FileExistsError: `run_dir` already has checkpoints and `resume` is False.
+      ValueError: `init_from`'s networks or observation sizes differ from this run's.
     """
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -554,6 +613,8 @@ def train(
             f"the {mesh.size} devices of the mesh"
         )
     full_config = {"ppo": cfg.to_dict(), "run": dict(run_config or {})}
+    if init_from is not None:
+        full_config["init_from"] = str(init_from)
     full_config = json.loads(json.dumps(full_config))  # tuples -> lists, as read back
 
     ckpt = Checkpointer(run_dir, max_to_keep=cfg.max_checkpoints)
@@ -597,8 +658,16 @@ def train(
             )
         state = learner.replace(env_state=env_state)
     else:
+        init = None if init_from is None else load_policy(init_from)
+        if init is not None:  # check the fit (shapes only) before anything is written
+            jax.eval_shape(lambda s: warm_start(s, init, opt), abstract)
         write_config(run_dir, full_config)
         state = jax.jit(init_fn, out_shardings=shardings)(key)
+        if init is not None:
+            state = jax.jit(
+                lambda s: warm_start(s, init, opt), out_shardings=shardings, donate_argnums=0
+            )(state)
+            print(f"init: params and normaliser of {init_from} (iteration {init.step})", flush=True)
 
     step_fn = jax.jit(
         make_train_step(cfg, train_env, nets, opt, mesh=mesh),

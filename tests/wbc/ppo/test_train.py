@@ -164,6 +164,40 @@ def test_resume_without_env_state_and_deadline(smoke_run, env, tmp_path, capsys)
     assert resumed.history[-1]["eval/episode_return"] > 25.0
 
 
+def test_init_from_starts_a_new_run_from_a_trained_policy(smoke_run, env, tmp_path):
+    """`init_from` copies params and normaliser into a fresh run (new optimiser, iteration 0),
+    records where they came from, and rejects a checkpoint whose networks do not fit."""
+    result, final, _, _ = smoke_run
+    one = smoke_cfg(total_env_steps=smoke_cfg().batch_size, eval_interval=1, seed=1)
+    run_dir = tmp_path / "warm"
+    warm = train(
+        one, env, run_dir=run_dir, progress=False, run_config={"task": "point_mass"},
+        init_from=result.run_dir,
+    )  # fmt: skip
+    assert [h["iteration"] for h in warm.history] == [1]
+    assert read_config(run_dir)["init_from"] == str(result.run_dir)
+    # The normaliser carried on from the trained one's statistics.
+    count = float(jax.device_get(warm.state.normalizer.actor.count))
+    assert count > float(final.normalizer.actor.count)
+    # One iteration after a trained policy clears the learning test's bar (a fresh one scores ~5).
+    assert warm.history[-1]["eval/episode_return"] > 25.0
+    # A cold start with the same settings does not.
+    cold = train(
+        one, env, run_dir=tmp_path / "cold", progress=False, run_config={"task": "point_mass"}
+    )
+    assert cold.history[-1]["eval/episode_return"] < 25.0
+
+    wider = dataclasses.replace(one.network, actor_hidden=(8,))
+    with pytest.raises(ValueError, match=r"init_from: .*\['actor'\]"):
+        train(
+            dataclasses.replace(one, network=wider), env, run_dir=tmp_path / "bad",
+            progress=False, init_from=result.run_dir,
+        )  # fmt: skip
+    assert not (tmp_path / "bad" / "config.json").exists()  # nothing written for a bad init
+    with pytest.raises(FileNotFoundError):
+        train(one, env, run_dir=tmp_path / "missing", progress=False, init_from=tmp_path / "nope")
+
+
 class PoisonedPointMass(PointMass):
     """Reward turns NaN from the 40th step of every episode."""
 
