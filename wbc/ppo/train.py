@@ -196,8 +196,13 @@ def warm_start(
             f"init_from: normaliser enabled/clip {init.normalizer.enabled}/{init.normalizer.clip} "
             f"differ from the run's {state.normalizer.enabled}/{state.normalizer.clip}"
         )
-    params = jax.tree.map(lambda x, ref: jnp.asarray(x, ref.dtype), init.params, state.params)
-    return state.replace(params=params, opt_state=opt.init(params), normalizer=init.normalizer)
+
+    def like(new, ref):  # the run's dtypes, so the train step sees the state it was traced for
+        return jax.tree.map(lambda x, r: jnp.asarray(x, r.dtype), new, ref)
+
+    params = like(init.params, state.params)
+    normalizer = like(init.normalizer, state.normalizer)
+    return state.replace(params=params, opt_state=opt.init(params), normalizer=normalizer)
 
 
 def adapt_learning_rate(lr: jax.Array, kl: jax.Array, cfg: PPOConfig) -> jax.Array:
