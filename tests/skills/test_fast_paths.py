@@ -104,16 +104,16 @@ def _load_golden():
 
 def test_golden_default_path_unchanged():
     """A config written before the new fields loads, and the default path gives the old outputs
-    (bit for bit on the jax version that wrote them, within float32 rounding on another)."""
+    within float32 rounding. Not bit for bit, even on the jax version that wrote them: XLA's CPU
+    code differs by processor (a 2-core AMD EPYC machine, 2026-12-17, same jax 0.10.2, gave
+    `infer_actions` 6.3e-7 off in 30 of 36 entries), and a changed default path is orders of
+    magnitude further off."""
     data, meta, cfg, spec, model, params = _load_golden()
     assert "attention_impl" not in meta["act"] and "feature_pool" not in meta["act"]
     assert (cfg.attention_impl, cfg.attention_dropout, cfg.feature_pool) == ("einsum", None, 1)
     outs = _outputs(model, params, *_golden_batch(cfg, spec))
     for name, got in outs.items():
-        if meta["jax"] == jax.__version__:
-            np.testing.assert_array_equal(got, data[name], err_msg=name)
-        else:
-            np.testing.assert_allclose(got, data[name], rtol=1e-5, atol=1e-5, err_msg=name)
+        np.testing.assert_allclose(got, data[name], rtol=1e-5, atol=1e-5, err_msg=name)
     # Same params for every speed option (sinusoidal positions): old checkpoints load into them.
     for impl, pool in (("xla", 1), ("einsum", 2), ("xla", 2)):
         other = make_act(dataclasses.replace(cfg, attention_impl=impl, feature_pool=pool), spec)
