@@ -73,7 +73,7 @@ from skills.act.train import (
 from skills.data import NormStats
 from skills.encoders import EncoderConfig
 from skills.encoders.api import ImageEncoder
-from skills.encoders.layers import ATTENTION_IMPLS
+from skills.encoders.layers import ATTENTION_IMPLS, check_attention_impl
 
 
 @dataclasses.dataclass(frozen=True)
@@ -135,8 +135,12 @@ class BenchConfig:
             raise ValueError(f"attention impls must be among {ATTENTION_IMPLS}, got {impls}")
         if self.encoder_dtype not in ("float32", "bfloat16"):
             raise ValueError(f"encoder dtype must be float32/bfloat16, got {self.encoder_dtype!r}")
-        if self.encoder_attention_impl == "cudnn" and self.encoder_dtype != "bfloat16":
-            raise ValueError("--encoder-attention-impl cudnn needs --encoder-dtype bfloat16")
+        check_attention_impl(
+            self.encoder_attention_impl or "einsum",
+            self.encoder_dtype,
+            owner="--encoder-attention-impl",
+            dtype_owner="--encoder-dtype",
+        )
         if not self.feature_pools or min(self.feature_pools) < 1:
             raise ValueError(f"feature pools must be >= 1, got {self.feature_pools}")
         fused = [i for i in self.attention_impls if i != "einsum"]

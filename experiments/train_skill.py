@@ -56,6 +56,7 @@ from skills.data import (
     write_synthetic_dataset,
 )
 from skills.encoders import EncoderConfig
+from skills.encoders.layers import check_attention_impl
 
 Preset = Literal["default", "smoke"]
 
@@ -126,11 +127,12 @@ class TrainSkillConfig:
             )
         if self.synthetic_episodes < 1:
             raise ValueError("--synthetic-episodes must be >= 1")
-        if self.encoder_attention_impl == "cudnn" and self.encoder_dtype != "bfloat16":
-            raise ValueError(
-                "--encoder-attention-impl cudnn needs --encoder-dtype bfloat16 (cuDNN's fused "
-                "attention has no float32 kernel); use xla or einsum for a float32 backbone"
-            )
+        check_attention_impl(
+            self.encoder_attention_impl,
+            self.encoder_dtype,
+            owner="--encoder-attention-impl",
+            dtype_owner="--encoder-dtype",
+        )
 
     @property
     def camera_tuple(self) -> tuple[str, ...]:

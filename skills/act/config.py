@@ -155,7 +155,12 @@ class ACTConfig:
             self.dtype in ("float32", "bfloat16"),
             f"dtype must be float32/bfloat16, got {self.dtype!r}",
         )
-        check_attention_impl(self.attention_impl, self.dtype, owner="ACTConfig.attention_impl")
+        check_attention_impl(
+            self.attention_impl,
+            self.dtype,
+            owner="ACTConfig.attention_impl",
+            dtype_owner="ACTConfig.dtype",
+        )
         need(
             self.attention_dropout is None or 0.0 <= self.attention_dropout < 1.0,
             f"attention_dropout must be None or in [0, 1), got {self.attention_dropout}",

@@ -99,7 +99,12 @@ class EncoderConfig:
             raise ValueError(f"clip_act {self.clip_act!r} unknown; expected {CLIP_ACTIVATIONS}")
         if self.dtype not in COMPUTE_DTYPES:
             raise ValueError(f"dtype {self.dtype!r} unknown; expected one of {COMPUTE_DTYPES}")
-        check_attention_impl(self.attention_impl, self.dtype, owner="EncoderConfig.attention_impl")
+        check_attention_impl(
+            self.attention_impl,
+            self.dtype,
+            owner="EncoderConfig.attention_impl",
+            dtype_owner="EncoderConfig.dtype",
+        )
 
     @classmethod
     def default(cls, backbone: str, image_size: int = 224) -> EncoderConfig:

@@ -53,21 +53,25 @@ ATTENTION_IMPLS: tuple[str, ...] = ("einsum", "xla", "cudnn")
 _CUDNN_DTYPES = (jnp.dtype(jnp.bfloat16), jnp.dtype(jnp.float16))
 
 
-def check_attention_impl(impl: str, dtype: Any = None, *, owner: str = "attention_impl") -> None:
+def check_attention_impl(
+    impl: str, dtype: Any = None, *, owner: str = "attention_impl", dtype_owner: str = "dtype"
+) -> None:
     """Raises ValueError for an unknown `impl`, or for "cudnn" with a `dtype` it has no kernel for.
 
     Args:
       impl: one of `ATTENTION_IMPLS`.
       dtype: compute dtype of q, k, v (None: not checked).
-      owner: how the option is named in the message (e.g. "ACTConfig.attention_impl").
+      owner: how the option is named in the message (e.g. "ACTConfig.attention_impl", or a CLI
+        flag such as "--encoder-attention-impl").
+      dtype_owner: how the dtype option is named there (e.g. "--encoder-dtype").
     """
     if impl not in ATTENTION_IMPLS:
         raise ValueError(f"{owner}={impl!r} unknown; expected one of {ATTENTION_IMPLS}")
     if impl == "cudnn" and dtype is not None and jnp.dtype(dtype) not in _CUDNN_DTYPES:
         raise ValueError(
-            f"{owner}='cudnn' needs bfloat16 or float16 compute (cuDNN's fused attention has no "
-            f"{jnp.dtype(dtype).name} kernel); use dtype bfloat16, or {owner}='xla' for the "
-            "same math in any dtype"
+            f"{owner} cudnn needs {dtype_owner} bfloat16 or float16 (cuDNN's fused attention has "
+            f"no {jnp.dtype(dtype).name} kernel); use {dtype_owner} bfloat16, or {owner} xla for "
+            "the same math in any dtype"
         )
 
 

@@ -127,7 +127,9 @@ def test_config_fields():
     assert ACTConfig.from_json(json.loads(json.dumps(cfg.to_json()))) == cfg
     assert ACTConfig().attention_dropout_rate == 0.1  # None takes `dropout`, as before
     assert ACTConfig(attention_dropout=0.0).attention_dropout_rate == 0.0
-    with pytest.raises(ValueError, match="ACTConfig.attention_impl='cudnn' needs bfloat16"):
+    with pytest.raises(
+        ValueError, match="ACTConfig.attention_impl cudnn needs ACTConfig.dtype bfloat16"
+    ):
         ACTConfig(attention_impl="cudnn")
     with pytest.raises(ValueError, match="ACTConfig.attention_impl='flash' unknown"):
         ACTConfig(attention_impl="flash")
@@ -238,7 +240,9 @@ def test_encoder_config_attention_impl(backbone):
     fused = ImageEncoder(dataclasses.replace(cfg, attention_impl="xla"))
     assert fused._module().attention_impl == "xla"
     np.testing.assert_allclose(fused(params, x), plain(params, x), rtol=1e-5, atol=1e-5)
-    with pytest.raises(ValueError, match="EncoderConfig.attention_impl='cudnn' needs bfloat16"):
+    with pytest.raises(
+        ValueError, match="EncoderConfig.attention_impl cudnn needs EncoderConfig.dtype bfloat16"
+    ):
         dataclasses.replace(cfg, attention_impl="cudnn")
     keyed = dataclasses.asdict(dataclasses.replace(cfg, attention_impl="xla"))
     assert cache_key(keyed, "w", "d", ["head"]) == cache_key(
