@@ -23,9 +23,10 @@ fall rate under pushes only, so tracking errors are those of unperturbed episode
 Tracking errors are per-episode means over the last `measure_seconds` (after settling), over the
 steps before any termination; the EE's world sway is, per reach episode, the RMS distance of the
 world EE position from its mean over that window (the goal's frame moves with the trunk, so a
-small frame error can hide a hand that wanders in the world, which is what a grasp feels); the median / p90 are across episodes. A fallen episode counts in
-the fall rate, and in the tracking statistics only with the steps before it fell. Physics is the
-nominal model (no dynamics randomisation), observation noise is the task's.
+small frame error can hide a hand that wanders in the world, which is what a grasp feels). The
+median / p90 are across episodes. A fallen episode counts in the fall rate, and in the tracking
+statistics only with the steps before it fell. Physics is the nominal model (no dynamics
+randomisation), observation noise is the task's.
 
 `decoupled` without a trained decoupled policy sends zero leg actions: the legs stand at the
 default pose and the arm tracks by DLS IK (it then differs from `arm_only` only by also being
@@ -471,22 +472,18 @@ class ModeResult:
     ee_sway_cm: Stat | None = None
 
 
-def _window_sway(pos: np.ndarray, alive: np.ndarray, window: int) -> np.ndarray:
-    """(T, N, 3) -> (N,) RMS distance from the mean position over the last `window` alive steps."""
-    x, a = pos[-window:], alive[-window:, :, None]
-    count = a.sum(axis=0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mean = (x * a).sum(axis=0) / np.maximum(count, 1)
-        msd = (np.square(x - mean) * a).sum(axis=(0, 2)) / np.maximum(count[:, 0], 1)
-    return np.where(count[:, 0] > 0, np.sqrt(msd), np.nan)
-
-
 def _window_means(x: np.ndarray, alive: np.ndarray, window: int) -> np.ndarray:
     """(T, N) -> (N,) mean over the last `window` steps where alive; NaN where none."""
     x, a = x[-window:], alive[-window:]
     count = a.sum(axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(count > 0, (x * a).sum(axis=0) / np.maximum(count, 1), np.nan)
+
+
+def _window_sway(pos: np.ndarray, alive: np.ndarray, window: int) -> np.ndarray:
+    """(T, N, 3) -> (N,) RMS distance from the mean position over the last `window` alive steps."""
+    mean = np.stack([_window_means(p, alive, window) for p in np.moveaxis(pos, -1, 0)], axis=-1)
+    return np.sqrt(_window_means(np.sum(np.square(pos - mean), axis=-1), alive, window))
 
 
 def summarize(
@@ -678,8 +675,9 @@ def result_from_dict(d: Mapping[str, Any]) -> EvalResult:
     modes = []
     for m in d["modes"]:
         m = dict(m)
-        for k in ("ee_pos_err_cm", "ee_ori_err_deg", "vx_err", "yaw_rate_err", "ee_sway_cm"):
-            m[k] = stat(m.get(k))
+        for k in ("ee_pos_err_cm", "ee_ori_err_deg", "vx_err", "yaw_rate_err"):
+            m[k] = stat(m[k])
+        m["ee_sway_cm"] = stat(m.get("ee_sway_cm"))  # absent in results written before it
         for k in ("commanded_z", "reached_z", "reach_err_cm"):
             m[k] = tuple(_nan(v) for v in m[k])
         m["wall_s"] = _nan(m.get("wall_s"))

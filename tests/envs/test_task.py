@@ -238,8 +238,6 @@ def test_ee_still_charges_the_hand_speed_in_the_world_during_held_goals_only():
 
 
 def test_unknown_reward_term_is_a_type_error():
-    from wbc.task import RewardScales
-
     with pytest.raises(TypeError):
         RewardScales(tracking_velocity=1.0)  # type: ignore[call-arg]
 
