@@ -3,6 +3,7 @@
     python experiments/bench_env.py --num-envs 1024 --steps 100        # one JSON line per N
     python experiments/bench_env.py --num-envs 1024,4096,8192 --json   # GPU sweep
     python experiments/bench_env.py --num-envs 8192 --ls-iterations 8,2  # solver settings sweep
+    python experiments/bench_env.py --num-envs 8192 --sim-dt 0.005,0.01  # 4 vs 2 substeps
 
 Compile time is excluded (one warm-up call of the same jitted scan). Random actions, domain
 randomisation on (one model per env), auto-reset not included (raw env speed). `--physics-only`
@@ -13,6 +14,7 @@ reward or command code): the difference is what the task code costs.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import os
 import platform
@@ -37,6 +39,11 @@ class Args:
     # comma-separated solver line-search caps (default: the training task's); see
     # docs/SOLVER_FIDELITY.md for which settings keep the trajectories
     ls_iterations: str | None = None
+    # comma-separated solver iteration counts (default: the training task's)
+    iterations: str | None = None
+    # comma-separated physics timesteps [s] (default: the task's 0.005, 4 substeps per 20 ms
+    # control step); 0.01 is 2 substeps, whose trajectories SOLVER_FIDELITY.md compares
+    sim_dt: str | None = None
 
 
 def bench(
@@ -90,26 +97,30 @@ def bench(
         "backend": jax.default_backend(),
         "jax": jax.__version__,
         "host": platform.node(),
+        "sim_dt": env.cfg.sim_dt,
+        "n_substeps": env.cfg.n_substeps,
         "solver_iterations": env.cfg.solver.iterations,
         "ls_iterations": env.cfg.solver.ls_iterations,
         "finite": bool(jnp.all(jnp.isfinite(state.data.qpos))),
     }
 
 
+def _csv(text: str | None, cast, default) -> list:
+    return [cast(x) for x in text.split(",")] if text else [default]
+
+
 def main(args: Args) -> list[dict]:
     base = TaskConfig(mode=args.mode)  # type: ignore[arg-type]
-    caps = (
-        [int(x) for x in args.ls_iterations.split(",")]
-        if args.ls_iterations
-        else [base.solver.ls_iterations]
-    )
+    caps = _csv(args.ls_iterations, int, base.solver.ls_iterations)
+    iterations = _csv(args.iterations, int, base.solver.iterations)
+    sim_dts = _csv(args.sim_dt, float, base.sim_dt)
     out = args.out or (
         os.path.join(os.environ["OUT"], "bench_env.jsonl") if "OUT" in os.environ else None
     )
     results = []
-    for cap in caps:
-        solver = dataclasses.replace(base.solver, ls_iterations=cap)
-        env = WholeBodyEnv(dataclasses.replace(base, solver=solver))
+    for sim_dt, iters, cap in itertools.product(sim_dts, iterations, caps):
+        solver = dataclasses.replace(base.solver, iterations=iters, ls_iterations=cap)
+        env = WholeBodyEnv(dataclasses.replace(base, solver=solver, sim_dt=sim_dt))
         for n in [int(x) for x in args.num_envs.split(",")]:
             r = bench(env, n, args.steps, args.repeats, args.physics_only)
             results.append(r)
