@@ -2,7 +2,8 @@
 
     python experiments/solver_fidelity.py            # prints a markdown table and JSON lines
 
-Motions (open loop, 50 Hz targets, 4 substeps of 5 ms, feet-only contacts as in training):
+Motions (open loop, 50 Hz targets, 4 substeps of 5 ms unless a row names another timestep,
+feet-only contacts as in training):
   stand      default targets for 5 s
   trot       diagonal-pair sinusoidal thigh/calf targets at 2 Hz for 5 s
   arm_swing  shoulder/elbow/waist sinusoids while standing, 5 s
@@ -24,7 +25,18 @@ from mujoco import mjx
 from envs import robot
 
 MOTION_SECONDS = 5.0
-SETTINGS = {"default (100/50)": (100, 50), "train (4/8)": (4, 8), "playground (1/5)": (1, 5)}
+CONTROL_DT = 0.02
+TIMESTEP = 0.005  # the training env's (4 substeps per control step)
+# name -> (iterations, line-search iterations, timestep [s]). The reference is the first row's
+# solver at TIMESTEP. The 2.5 ms row shows how far the reference itself is from a finer step
+# (the trot is contact-rich chaos); the 10 ms row is the 2-substep option bench_env.py times.
+SETTINGS = {
+    "default (100/50)": (100, 50, TIMESTEP),
+    "train (4/8)": (4, 8, TIMESTEP),
+    "playground (1/5)": (1, 5, TIMESTEP),
+    "default 2.5 ms (100/50)": (100, 50, 0.0025),
+    "train 10 ms (4/8)": (4, 8, 0.01),
+}
 
 
 def targets(motion: str, t: float, ctrl0: np.ndarray) -> np.ndarray:
@@ -42,37 +54,50 @@ def targets(motion: str, t: float, ctrl0: np.ndarray) -> np.ndarray:
     return ctrl
 
 
-def run_c(iterations: int, ls: int, motion: str) -> tuple[np.ndarray, np.ndarray]:
+def _model(iterations: int, ls: int, timestep: float) -> tuple[mujoco.MjModel, int]:
+    """Feet-only model at these solver settings, and its substeps per control step."""
     m = robot.load_model("feet", solver=robot.SolverSettings(iterations, ls))
+    m.opt.timestep = timestep
+    substeps = int(round(CONTROL_DT / timestep))
+    if abs(substeps * timestep - CONTROL_DT) > 1e-9:
+        raise ValueError(f"timestep {timestep} does not divide the control step {CONTROL_DT}")
+    return m, substeps
+
+
+def run_c(
+    iterations: int, ls: int, motion: str, timestep: float = TIMESTEP
+) -> tuple[np.ndarray, np.ndarray]:
+    m, substeps = _model(iterations, ls, timestep)
     d = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, d, 0)
     ctrl0 = d.ctrl.copy()
     ee = m.site(robot.EE_SITE).id
     base, ees = [], []
-    for k in range(int(MOTION_SECONDS / 0.02)):
-        d.ctrl[:] = targets(motion, k * 0.02, ctrl0)
-        for _ in range(4):
-            mujoco.mj_step(m, d)
+    for k in range(int(MOTION_SECONDS / CONTROL_DT)):
+        d.ctrl[:] = targets(motion, k * CONTROL_DT, ctrl0)
+        mujoco.mj_step(m, d, nstep=substeps)
         base.append(d.qpos[:3].copy())
         ees.append(d.site_xpos[ee].copy())
     return np.array(base), np.array(ees)
 
 
-def run_mjx(iterations: int, ls: int, motion: str) -> tuple[np.ndarray, np.ndarray]:
-    m = robot.load_model("feet", solver=robot.SolverSettings(iterations, ls))
+def run_mjx(
+    iterations: int, ls: int, motion: str, timestep: float = TIMESTEP
+) -> tuple[np.ndarray, np.ndarray]:
+    m, substeps = _model(iterations, ls, timestep)
     mx = mjx.put_model(m)
     d = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, d, 0)
     ctrl0 = d.ctrl.copy()
-    n = int(MOTION_SECONDS / 0.02)
-    ctrls = np.stack([targets(motion, k * 0.02, ctrl0) for k in range(n)])
+    n = int(MOTION_SECONDS / CONTROL_DT)
+    ctrls = np.stack([targets(motion, k * CONTROL_DT, ctrl0) for k in range(n)])
     ee = m.site(robot.EE_SITE).id
 
     @jax.jit
     def roll(dx, ctrls):
         def body(x, c):
             x = x.replace(ctrl=c)
-            x = jax.lax.fori_loop(0, 4, lambda _, y: mjx.step(mx, y), x)
+            x = jax.lax.fori_loop(0, substeps, lambda _, y: mjx.step(mx, y), x)
             return x, (x.qpos[:3], x.site_xpos[ee])
 
         return jax.lax.scan(body, dx, ctrls)[1]
@@ -84,19 +109,20 @@ def run_mjx(iterations: int, ls: int, motion: str) -> tuple[np.ndarray, np.ndarr
 def main() -> list[dict]:
     rows = []
     for motion in ("stand", "trot", "arm_swing"):
-        ref_base, ref_ee = run_c(100, 50, motion)
-        for name, (it, ls) in SETTINGS.items():
-            base, ee = run_c(it, ls, motion)
+        ref_base, ref_ee = run_c(*next(iter(SETTINGS.values()))[:2], motion)
+        for name, (it, ls, dt) in SETTINGS.items():
+            base, ee = run_c(it, ls, motion, dt)
             row = {
                 "motion": motion,
                 "settings": name,
+                "timestep": dt,
                 "max_base_err_cm": float(np.abs(base - ref_base).max() * 100),
                 "max_ee_err_cm": float(np.linalg.norm(ee - ref_ee, axis=-1).max() * 100),
                 "final_height": float(base[-1, 2]),
                 "finite": bool(np.isfinite(base).all()),
             }
             if name.startswith("train"):
-                mbase, mee = run_mjx(it, ls, motion)
+                mbase, mee = run_mjx(it, ls, motion, dt)
                 row["mjx_vs_c_same_settings_cm"] = float(
                     max(np.abs(mbase - base).max(), np.linalg.norm(mee - ee, axis=-1).max()) * 100
                 )
