@@ -4,6 +4,8 @@
     python experiments/eval_wbc.py runs/wbc/<run> --smoke              # tiny grid (CPU, tests)
     python experiments/eval_wbc.py runs/wbc/<run> --decoupled-run runs/wbc/<decoupled run>
     python experiments/eval_wbc.py runs/wbc/<run> --json --out $OUT/eval   # on the GPU machine
+    python experiments/eval_wbc.py checkpoints/wbc --orientation top_down --ee-heights 0.3,0.45,0.6 \
+        --modes whole_body decoupled --out /tmp/eval_top_down   # the tabletop grasp's hand pose
 
 Writes `eval.json`, `eval.md` (the table) and `workspace.png` (reached vs commanded EE height)
 into `RUN_DIR/eval/` (or `--out`) and prints the table (or, with `--json`, the JSON). The grid and
@@ -22,7 +24,15 @@ import subprocess
 import sys
 from pathlib import Path
 
-from wbc.evaluate import EvalConfig, evaluate_run, markdown_table, result_to_dict, write_report
+from wbc.evaluate import (
+    REACH_ORIENTATIONS,
+    EvalConfig,
+    evaluate_run,
+    markdown_table,
+    result_to_dict,
+    write_report,
+)
+from wbc.task import MODES
 
 
 def _git_commit() -> str | None:
@@ -48,7 +58,27 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--out", type=Path, default=None, help="output folder (default RUN_DIR/eval)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--envs-per-point", type=int, default=None)
+    p.add_argument(
+        "--orientation",
+        choices=REACH_ORIENTATIONS,
+        default=None,
+        help="the reach set's EE orientation (EvalConfig.reach_orientation; default pointing)",
+    )
+    p.add_argument(
+        "--ee-heights",
+        type=_heights,
+        default=None,
+        help="comma-separated world heights [m] of the reach targets (default: the grid's)",
+    )
+    p.add_argument("--modes", nargs="+", choices=MODES, default=None, help="default: all three")
     return p.parse_args(argv)
+
+
+def _heights(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not comma-separated numbers: {text!r}") from None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -68,9 +98,14 @@ def main(argv: list[str] | None = None) -> int:
             return 2
     cfg = EvalConfig().smoke() if args.smoke else EvalConfig()
     cfg = dataclasses.replace(cfg, seed=args.seed)
-    if args.envs_per_point is not None:
-        cfg = dataclasses.replace(cfg, envs_per_point=args.envs_per_point)
+    overrides = {
+        "envs_per_point": args.envs_per_point,
+        "reach_orientation": args.orientation,
+        "ee_heights": args.ee_heights,
+        "modes": tuple(args.modes) if args.modes else None,
+    }
     try:
+        cfg = dataclasses.replace(cfg, **{k: v for k, v in overrides.items() if v is not None})
         result = evaluate_run(args.run_dir, cfg, decoupled_run=args.decoupled_run)
     except (FileNotFoundError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)

@@ -52,6 +52,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from envs import math as rot
 from envs.base import State
 from wbc.task import MODES, Mode, TaskConfig, WBCInfo, WholeBodyEnv
 
@@ -62,6 +63,8 @@ Policy = Callable[[jax.Array], jax.Array]
 # parked on a futex, no CPU used, forever -- executing our MJX env vmapped over >= 128 envs
 # (bench_env.py --num-envs 128 hangs after compiling; 64 runs); chunks of 64 avoid it.
 CPU_CHUNK = 64
+
+REACH_ORIENTATIONS = ("pointing", "top_down")
 
 # Longer than any episode: a hold or timer that never expires [s].
 _NEVER = 1.0e9
@@ -84,6 +87,10 @@ class EvalConfig:
       measure_seconds: tracking errors are averaged over this last part of each episode [s].
       envs_per_point: episodes per grid point (different initial yaw, joint noise, obs noise).
       modes: the modes to evaluate.
+      reach_orientation: the reach set's commanded EE orientation. "pointing": outward along the
+        target direction, tilted down for low targets (`WholeBodyEnv.pointing_quat`, the pose
+        the policies train on most). "top_down": the gripper straight down, jaws across the
+        target direction, as the tabletop grasp expert commands. The walk set always points.
       seed: PRNG seed of the resets.
       max_envs_per_call: envs per jitted rollout call (None: all on GPU, `CPU_CHUNK` on CPU).
     """
@@ -101,6 +108,7 @@ class EvalConfig:
     measure_seconds: float = 2.0
     envs_per_point: int = 4
     modes: tuple[Mode, ...] = MODES
+    reach_orientation: str = "pointing"
     seed: int = 0
     max_envs_per_call: int | None = None
 
@@ -128,6 +136,11 @@ class EvalConfig:
             raise ValueError(f"EvalConfig.envs_per_point={self.envs_per_point} must be >= 1")
         if self.max_envs_per_call is not None and self.max_envs_per_call < 1:
             raise ValueError(f"EvalConfig.max_envs_per_call={self.max_envs_per_call} must be >= 1")
+        if self.reach_orientation not in REACH_ORIENTATIONS:
+            raise ValueError(
+                f"EvalConfig.reach_orientation={self.reach_orientation!r}: one of "
+                f"{REACH_ORIENTATIONS}"
+            )
         bad = [m for m in self.modes if m not in MODES]
         if bad or not self.modes or len(set(self.modes)) != len(self.modes):
             raise ValueError(f"EvalConfig.modes={self.modes}: distinct modes out of {MODES}")
@@ -216,7 +229,9 @@ def make_grid(cfg: EvalConfig, env: WholeBodyEnv, *, walk: bool = True) -> EvalG
         positions += [tuple(cfg.walk_ee_pos)] * len(cfg.twists)
     is_reach = np.arange(len(positions)) < len(reach_pos)
     pos = np.asarray(positions, np.float32)
-    quat = np.asarray(jax.vmap(env.pointing_quat)(jnp.asarray(pos)), np.float32)
+    quat = np.array(jax.vmap(env.pointing_quat)(jnp.asarray(pos)), np.float32)  # writable
+    if cfg.reach_orientation == "top_down":
+        quat[is_reach] = np.asarray(jax.vmap(top_down_quat)(jnp.asarray(pos[is_reach])))
     rep = cfg.envs_per_point
     copies = 2 if cfg.pushes else 1
 
@@ -234,6 +249,12 @@ def make_grid(cfg: EvalConfig, env: WholeBodyEnv, *, walk: bool = True) -> EvalG
         pushed=pushed,
         commanded_z=tile(pos[:, 2] + c.frame_height),
     )
+
+
+def top_down_quat(pos: jax.Array) -> jax.Array:
+    """(4,) gripper straight down (pitch pi/2) over `pos` (command frame), yawed to its direction."""
+    yaw = jnp.arctan2(pos[1], pos[0])
+    return rot.rpy_to_quat(jnp.stack([jnp.zeros(()), jnp.asarray(jnp.pi / 2), yaw]))
 
 
 def fix_command(

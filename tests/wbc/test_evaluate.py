@@ -80,6 +80,24 @@ def test_default_grid_spans_ground_to_shelf(env):
     assert make_grid(cfg, env, walk=False).reach.all()
 
 
+def test_top_down_reach_set_points_the_gripper_down_across_the_target_direction(env):
+    cfg = dataclasses.replace(EvalConfig(), reach_orientation="top_down")
+    grid = make_grid(cfg, env)
+    mats = np.asarray(jax.vmap(rot.quat_to_mat)(jnp.asarray(grid.ee_quat)))
+    reach, walk = grid.reach, ~grid.reach
+    np.testing.assert_allclose(
+        mats[reach][:, :, 0], np.broadcast_to([0, 0, -1], (reach.sum(), 3)), atol=1e-6
+    )
+    # The gripper's z axis (its "up" before the pitch) points along the target direction.
+    yaw = np.arctan2(grid.ee_pos[reach, 1], grid.ee_pos[reach, 0])
+    np.testing.assert_allclose(mats[reach][:, 0, 2], np.cos(yaw), atol=1e-6)
+    np.testing.assert_allclose(mats[reach][:, 1, 2], np.sin(yaw), atol=1e-6)
+    # The walk set keeps the pointing orientation, and positions do not change.
+    pointing = make_grid(EvalConfig(), env)
+    np.testing.assert_array_equal(grid.ee_quat[walk], pointing.ee_quat[walk])
+    np.testing.assert_array_equal(grid.ee_pos, pointing.ee_pos)
+
+
 def test_config_and_grid_validation(env):
     with pytest.raises(ValueError, match="measure_seconds"):
         EvalConfig(measure_seconds=10.0, episode_seconds=6.0)
@@ -87,6 +105,8 @@ def test_config_and_grid_validation(env):
         EvalConfig(ee_heights=())
     with pytest.raises(ValueError, match="modes"):
         EvalConfig(modes=("whole_body", "flying"))
+    with pytest.raises(ValueError, match="reach_orientation"):
+        EvalConfig(reach_orientation="sideways")
     with pytest.raises(ValueError, match="outside the task's CommandLimits"):
         make_grid(EvalConfig(vx=(2.0,)), env)
 
@@ -236,6 +256,11 @@ def test_cli_rejects_bad_run_dirs(tmp_path, capsys):
     assert "is not a directory" in capsys.readouterr().err
     assert script.main([str(tmp_path)]) == 2
     assert "not a train_wbc run directory" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        script.parse_args([str(tmp_path), "--ee-heights", "0.3,high"])
+    assert "not comma-separated numbers" in capsys.readouterr().err
+    a = script.parse_args([str(tmp_path), "--orientation", "top_down", "--ee-heights", "0.3,0.6"])
+    assert a.orientation == "top_down" and a.ee_heights == (0.3, 0.6)
 
 
 def test_grid_episodes_carry_no_hand_force():
