@@ -1,0 +1,62 @@
+#!/usr/bin/env bash
+# One device call: train (or fine-tune) a WBC, evaluate it with the tabletop grasp's hand pose,
+# and pack what should come back, so a contested GPU is used in a single call.
+#
+#   NAME=wbc-v6ft MINUTES=5 bash experiments/gpu_wbc_run.sh --init-from checkpoints/wbc --reward ee_still=-20
+#   NAME=wbc-v6 MINUTES=7.5 bash experiments/gpu_wbc_run.sh --reward ee_still=-20 \
+#       --command top_down_prob=0.3 gripper_close_prob=0.5 --randomization ee_force_max=20
+#
+# Arguments go to experiments/train_wbc.py after `--preset $PRESET --max-minutes $MINUTES
+# --eval-interval 0 --no-video --no-progress --name $NAME`. Then experiments/eval_wbc.py runs the
+# table-height grid with the gripper top-down (whole_body; docs/BENCHMARKS.md, "The tabletop
+# grasp's hand pose", has `wbc-v4`'s numbers for it). $OUT (default runs/gpu_out) receives six
+# files, within what the device returns (8 files):
+#   gpu.txt          card, driver, commit
+#   train.log        the training log
+#   ckpt.tgz         the last checkpoint's policy + meta (untar into the run folder)
+#   run.tgz          the run folder without checkpoints/ and tb/ (config, metrics, plots)
+#   eval_top_down.json, eval_top_down.md
+# Budget for a 10-minute call: about 90 s of start-up and compilation + MINUTES + 2 min of eval.
+# Wheels: .whl/ as for experiments/gpu_benchmarks.sh (mujoco, mujoco-mjx, brax, tyro, rich and
+# their pure-Python needs); carry it with the call. For a CPU check of the plumbing:
+#   WHEELS=none PRESET=smoke MINUTES=0.3 EVAL_EXTRA=--smoke NAME=plumbing bash experiments/gpu_wbc_run.sh
+set -uo pipefail
+NAME=${NAME:?set NAME, the run name}
+MINUTES=${MINUTES:-5}
+PRESET=${PRESET:-full}
+OUT=${OUT:-runs/gpu_out}
+export OUT PYTHONUNBUFFERED=1 MUJOCO_GL=${MUJOCO_GL:-disabled}
+mkdir -p "$OUT"
+
+WHEELS=${WHEELS:-.whl}  # "none": use what is installed (the wheels are for the device's Python 3.12)
+if [ "$WHEELS" != none ] && ls "$WHEELS"/*.whl >/dev/null 2>&1; then
+  python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site \
+    "$WHEELS"/*.whl || exit 1
+  export PYTHONPATH=/tmp/site:$PWD
+fi
+{ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv 2>&1; git rev-parse HEAD; } \
+  >"$OUT/gpu.txt" 2>&1
+
+# The trainer stops itself at MINUTES; the timeout only guards against a hang.
+limit=$(python3 -c "print(int(${MINUTES} * 60 + 240))")
+timeout "$limit" python3 experiments/train_wbc.py --preset "$PRESET" --max-minutes "$MINUTES" \
+  --eval-interval 0 --no-video --no-progress --name "$NAME" "$@" 2>&1 | tee "$OUT/train.log"
+
+run=$(ls -d runs/wbc/*-"$NAME" 2>/dev/null | tail -1)
+if [ -z "$run" ] || [ ! -d "$run/checkpoints" ]; then
+  echo "no run folder runs/wbc/*-$NAME with checkpoints/: training failed (see train.log)" >&2
+  exit 1
+fi
+step=$(ls "$run/checkpoints" | sort -n | tail -1)
+tar czf "$OUT/ckpt.tgz" -C "$run" "checkpoints/$step/policy" "checkpoints/$step/meta" \
+  "checkpoints/$step/_CHECKPOINT_METADATA"
+tar czf "$OUT/run.tgz" --exclude=tb --exclude=checkpoints -C runs/wbc "$(basename "$run")"
+echo "packed $run, checkpoint $step"
+
+eval_dir=$(mktemp -d)
+# shellcheck disable=SC2086  # EVAL_EXTRA is a list of flags
+timeout "${EVAL_S:-200}" python3 experiments/eval_wbc.py "$run" --modes whole_body \
+  --orientation top_down --ee-heights 0.3,0.45,0.6 --envs-per-point 1 --out "$eval_dir" \
+  ${EVAL_EXTRA:-} 2>&1 | tail -20
+cp "$eval_dir/eval.json" "$OUT/eval_top_down.json" 2>/dev/null &&
+  cp "$eval_dir/eval.md" "$OUT/eval_top_down.md" || echo "top-down evaluation did not finish" >&2
