@@ -52,7 +52,6 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from envs import math as rot
 from envs.base import State
 from wbc.task import MODES, Mode, TaskConfig, WBCInfo, WholeBodyEnv
 
@@ -90,7 +89,8 @@ class EvalConfig:
       reach_orientation: the reach set's commanded EE orientation. "pointing": outward along the
         target direction, tilted down for low targets (`WholeBodyEnv.pointing_quat`, the pose
         the policies train on most). "top_down": the gripper straight down, jaws across the
-        target direction, as the tabletop grasp expert commands. The walk set always points.
+        target direction (`WholeBodyEnv.top_down_quat` without a key), as the tabletop grasp
+        expert commands. The walk set always points.
       seed: PRNG seed of the resets.
       max_envs_per_call: envs per jitted rollout call (None: all on GPU, `CPU_CHUNK` on CPU).
     """
@@ -231,7 +231,7 @@ def make_grid(cfg: EvalConfig, env: WholeBodyEnv, *, walk: bool = True) -> EvalG
     pos = np.asarray(positions, np.float32)
     quat = np.array(jax.vmap(env.pointing_quat)(jnp.asarray(pos)), np.float32)  # writable
     if cfg.reach_orientation == "top_down":
-        quat[is_reach] = np.asarray(jax.vmap(top_down_quat)(jnp.asarray(pos[is_reach])))
+        quat[is_reach] = np.asarray(jax.vmap(env.top_down_quat)(jnp.asarray(pos[is_reach])))
     rep = cfg.envs_per_point
     copies = 2 if cfg.pushes else 1
 
@@ -249,12 +249,6 @@ def make_grid(cfg: EvalConfig, env: WholeBodyEnv, *, walk: bool = True) -> EvalG
         pushed=pushed,
         commanded_z=tile(pos[:, 2] + c.frame_height),
     )
-
-
-def top_down_quat(pos: jax.Array) -> jax.Array:
-    """(4,) gripper straight down (pitch pi/2) over `pos` (command frame), yawed to its direction."""
-    yaw = jnp.arctan2(pos[1], pos[0])
-    return rot.rpy_to_quat(jnp.stack([jnp.zeros(()), jnp.asarray(jnp.pi / 2), yaw]))
 
 
 def fix_command(

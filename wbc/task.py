@@ -848,8 +848,12 @@ class WholeBodyEnv:
             rpy = rpy + jax.random.uniform(key, (3,), minval=-d, maxval=d)
         return rot.rpy_to_quat(rpy)
 
-    def top_down_quat(self, pos: jax.Array, key: jax.Array) -> jax.Array:
-        """Gripper pointing (nearly) straight down over `pos`, jaws at a random yaw."""
+    def top_down_quat(self, pos: jax.Array, key: jax.Array | None = None) -> jax.Array:
+        """Gripper pointing (nearly) straight down over `pos`, jaws at a random yaw; without a
+        key, straight down (pitch pi/2) with the jaws across the goal direction (the grid eval)."""
+        if key is None:
+            yaw = jnp.arctan2(pos[1], pos[0])
+            return rot.rpy_to_quat(jnp.stack([jnp.zeros(()), jnp.asarray(jnp.pi / 2), yaw]))
         c = self.cfg.command
         k_p, k_y, k_r = jax.random.split(key, 3)
         pitch = jax.random.uniform(k_p, (), minval=c.top_down_pitch[0], maxval=c.top_down_pitch[1])
