@@ -27,11 +27,13 @@ from envs import robot
 MOTION_SECONDS = 5.0
 CONTROL_DT = 0.02
 TIMESTEP = 0.005  # the training env's (4 substeps per control step)
-# name -> (iterations, line-search iterations, timestep [s]). The reference is the first row's
-# solver at TIMESTEP. The 2.5 ms row shows how far the reference itself is from a finer step
-# (the trot is contact-rich chaos); the 10 ms row is the 2-substep option bench_env.py times.
+# (iterations, line-search iterations, timestep [s]) of the trajectories every row is compared to.
+REFERENCE = (100, 50, TIMESTEP)
+# name -> settings as REFERENCE. The 2.5 ms row shows how far the reference itself is from a
+# finer step (the trot is contact-rich chaos); the 10 ms row is the 2-substep option
+# bench_env.py times.
 SETTINGS = {
-    "default (100/50)": (100, 50, TIMESTEP),
+    "default (100/50)": REFERENCE,
     "train (4/8)": (4, 8, TIMESTEP),
     "playground (1/5)": (1, 5, TIMESTEP),
     "default 2.5 ms (100/50)": (100, 50, 0.0025),
@@ -109,9 +111,11 @@ def run_mjx(
 def main() -> list[dict]:
     rows = []
     for motion in ("stand", "trot", "arm_swing"):
-        ref_base, ref_ee = run_c(*next(iter(SETTINGS.values()))[:2], motion)
+        ref_it, ref_ls, ref_dt = REFERENCE
+        ref_base, ref_ee = run_c(ref_it, ref_ls, motion, ref_dt)
         for name, (it, ls, dt) in SETTINGS.items():
-            base, ee = run_c(it, ls, motion, dt)
+            same = (it, ls, dt) == REFERENCE  # C MuJoCo is deterministic: no second run
+            base, ee = (ref_base, ref_ee) if same else run_c(it, ls, motion, dt)
             row = {
                 "motion": motion,
                 "settings": name,
