@@ -38,17 +38,8 @@ export OUT PYTHONUNBUFFERED=1 MUJOCO_GL=disabled
 mkdir -p "$OUT"
 
 # Wheels: .whl/ (core), .whl_anchor/ (playground for `wbc`), .whl_lerobot/ (lerobot for `skill`);
-# split so each call's carry stays under the device's 64 MiB.
-# Any .whl*/ folders that were carried; a wheel found in two of them is installed once (e.g.
-# .whl_bench/, a copy of .whl/ without h5py that fits the `wbc` stage's upload with .whl_anchor/).
-mapfile -t wheels < <(ls .whl*/*.whl 2>/dev/null | awk -F/ '!seen[$NF]++')
-if [ ${#wheels[@]} -gt 0 ]; then
-  python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site \
-    "${wheels[@]}" || exit 1
-  export PYTHONPATH=/tmp/site:$PWD
-fi
-nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv >"$OUT/gpu.txt" 2>&1
-git rev-parse HEAD >>"$OUT/gpu.txt" 2>/dev/null
+# split so each call's carry stays under the device's 64 MiB. Installed by device_setup.sh.
+source experiments/device_setup.sh
 
 run_wbc() {
   timeout "${WBC_S:-570}" python3 experiments/bench_wbc.py --json --env-counts "${ENV_COUNTS:-8192}" \

@@ -18,7 +18,8 @@
 #   eval_top_down.json, eval_top_down.md
 # Budget for a 10-minute call: about 90 s of start-up and compilation + MINUTES + 2 min of eval.
 # Wheels: .whl/ as for experiments/gpu_benchmarks.sh (mujoco, mujoco-mjx, brax, tyro, rich and
-# their pure-Python needs); carry it with the call. For a CPU check of the plumbing:
+# their pure-Python needs); carry it with the call (experiments/device_setup.sh installs it).
+# For a CPU check of the plumbing:
 #   WHEELS=none PRESET=smoke MINUTES=0.3 EVAL_EXTRA=--smoke NAME=plumbing bash experiments/gpu_wbc_run.sh
 set -uo pipefail
 NAME=${NAME:?set NAME, the run name}
@@ -28,14 +29,7 @@ OUT=${OUT:-runs/gpu_out}
 export OUT PYTHONUNBUFFERED=1 MUJOCO_GL=${MUJOCO_GL:-disabled}
 mkdir -p "$OUT"
 
-WHEELS=${WHEELS:-.whl}  # "none": use what is installed (the wheels are for the device's Python 3.12)
-if [ "$WHEELS" != none ] && ls "$WHEELS"/*.whl >/dev/null 2>&1; then
-  python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site \
-    "$WHEELS"/*.whl || exit 1
-  export PYTHONPATH=/tmp/site:$PWD
-fi
-{ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv 2>&1; git rev-parse HEAD; } \
-  >"$OUT/gpu.txt" 2>&1
+source experiments/device_setup.sh  # the carried wheels; card and commit into gpu.txt
 
 # The trainer stops itself at MINUTES; the timeout only guards against a hang.
 limit=$(python3 -c "print(int(${MINUTES} * 60 + 240))")
@@ -43,11 +37,11 @@ timeout "$limit" python3 experiments/train_wbc.py --preset "$PRESET" --max-minut
   --eval-interval 0 --no-video --no-progress --name "$NAME" "$@" 2>&1 | tee "$OUT/train.log"
 
 run=$(ls -d runs/wbc/*-"$NAME" 2>/dev/null | tail -1)
-if [ -z "$run" ] || [ ! -d "$run/checkpoints" ]; then
-  echo "no run folder runs/wbc/*-$NAME with checkpoints/: training failed (see train.log)" >&2
+step=$([ -n "$run" ] && ls "$run/checkpoints" 2>/dev/null | sort -n | tail -1)
+if [ -z "$step" ]; then
+  echo "no checkpoint under runs/wbc/*-$NAME/checkpoints: training failed (see train.log)" >&2
   exit 1
 fi
-step=$(ls "$run/checkpoints" | sort -n | tail -1)
 tar czf "$OUT/ckpt.tgz" -C "$run" "checkpoints/$step/policy" "checkpoints/$step/meta" \
   "checkpoints/$step/_CHECKPOINT_METADATA"
 tar czf "$OUT/run.tgz" --exclude=tb --exclude=checkpoints -C runs/wbc "$(basename "$run")"
