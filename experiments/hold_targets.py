@@ -6,7 +6,7 @@
 The grid eval (`experiments/eval_wbc.py`) runs the training model in MJX and holds each EE goal
 in the moving command frame. The experts instead hold a *world* target (the object) and
 re-express it in the command frame every control step, on the scenes' full model (C MuJoCo,
-self-contacts). This script measures that loop: for each reach target of `wbc.evaluate.EvalConfig`'s
+self-contacts; `--collisions feet --solver fast` gives the training env's model instead). This script measures that loop: for each reach target of `wbc.evaluate.EvalConfig`'s
 grid (heights x distances x yaws, fixed in the world at the start pose), zero twist, gripper
 open, it reports the world EE error and sway over the last `--measure-seconds` and the trunk's
 drift. Writes `hold.json` into `--out` and prints a one-line summary.
@@ -68,26 +68,29 @@ def hold_one(
     mujoco.mj_forward(model, data)
     controller.reset(model, data)
     cmd_cfg = expert_config_for(controller).command
-    origin, frame_rot = command_frame(data, model.body(robot.TRUNK_BODY).id, cmd_cfg)
+    trunk = model.body(robot.TRUNK_BODY).id
+    origin, frame_rot = command_frame(data, trunk, cmd_cfg)
     target = origin + frame_rot @ p_cmd
     rot_w = frame_rot @ rot_cmd
     xy0, _ = base_pose(model, data)
     substeps = int(round(1.0 / (CONTROL_HZ * model.opt.timestep)))
     steps, window = int(round(seconds * CONTROL_HZ)), int(round(measure_seconds * CONTROL_HZ))
-    ee = np.zeros((steps, 3))
+    ee, fell = np.zeros((steps, 3)), False
     for k in range(steps):
         pos, quat = world_to_command(model, data, target, rot_w, cmd_cfg)
         cmd = Command(base_twist=np.zeros(3), ee_pos=pos, ee_quat=quat, gripper=np.asarray(0.0))
         data.ctrl[:] = controller(data, cmd)
         mujoco.mj_step(model, data, nstep=substeps)
         ee[k] = ee_pose(model, data)[0]
+        # The training env's termination: trunk below 0.2 m or tilted over 60 degrees.
+        fell = fell or data.xpos[trunk][2] < 0.2 or data.xmat[trunk][8] < 0.5
     last = ee[-window:]
     return HoldResult(
         target=tuple(float(x) for x in target),
         ee_err=float(np.linalg.norm(last - target, axis=1).mean()),
         sway=float(np.sqrt(np.mean(np.sum(np.square(last - last.mean(0)), axis=1)))),
         base_drift=float(np.linalg.norm(base_pose(model, data)[0] - xy0)),
-        fell=bool(data.xpos[model.body(robot.TRUNK_BODY).id][2] < 0.25),
+        fell=bool(fell),
     )
 
 
@@ -132,6 +135,18 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--ee-yaws", type=_floats, default=EvalConfig.ee_yaws)
     p.add_argument("--seconds", type=float, default=6.0)
     p.add_argument("--measure-seconds", type=float, default=2.0)
+    p.add_argument(
+        "--collisions",
+        default="full",
+        choices=("full", "feet"),
+        help="full: the scenes' robot (self-contacts); feet: the training env's",
+    )
+    p.add_argument(
+        "--solver",
+        default="accurate",
+        choices=("accurate", "fast"),
+        help="accurate: the scenes' solver; fast: the training env's (SolverSettings.fast)",
+    )
     p.add_argument("--out", default=".")
     a = p.parse_args(argv)
     # EvalConfig validates the grid and the timing (heights > 0, 0 < measure <= seconds).
@@ -144,7 +159,8 @@ def main(argv: list[str] | None = None) -> dict:
         pushes=False,
     )
     controller = make_controller(a.controller, a.checkpoint)
-    model = robot.load_model("full")
+    solver = robot.SolverSettings.fast() if a.solver == "fast" else robot.SolverSettings()
+    model = robot.load_model(a.collisions, solver=solver)
     frame_height = expert_config_for(controller).command.frame_height
     # The policy's own env gives the grid's poses; the default task's for other controllers.
     env = getattr(controller, "env", None) or WholeBodyEnv(TaskConfig())
@@ -163,6 +179,8 @@ def main(argv: list[str] | None = None) -> dict:
         "checkpoint": a.checkpoint,
         "controller": a.controller,
         "orientation": a.orientation,
+        "collisions": a.collisions,
+        "solver": a.solver,
         "seconds": a.seconds,
         "measure_seconds": a.measure_seconds,
         **summary(results),
@@ -172,7 +190,8 @@ def main(argv: list[str] | None = None) -> dict:
     (Path(a.out) / "hold.json").write_text(json.dumps(out, indent=2) + "\n")
     s = out
     print(
-        f"{a.checkpoint} ({a.controller}, {a.orientation}, {s['targets']} targets): world EE err "
+        f"{a.checkpoint} ({a.controller}, {a.orientation}, {a.collisions} collisions, {a.solver} "
+        f"solver, {s['targets']} targets): world EE err "
         f"{s['ee_err_cm']['median']:.1f} / {s['ee_err_cm']['p90']:.1f} cm, sway "
         f"{s['sway_cm']['median']:.1f} / {s['sway_cm']['p90']:.1f} cm, base drift "
         f"{s['base_drift_cm']['median']:.1f} / {s['base_drift_cm']['p90']:.1f} cm "
