@@ -26,7 +26,7 @@ import numpy as np
 from envs import robot
 from wbc.command import Command
 from wbc.controller import command_frame, make_controller
-from wbc.evaluate import REACH_ORIENTATIONS, EvalConfig
+from wbc.evaluate import REACH_ORIENTATIONS, EvalConfig, reach_targets
 from wbc.task import TaskConfig, WholeBodyEnv
 from wbc.teleop.experts import base_pose, ee_pose, expert_config_for, world_to_command
 from wbc.teleop.transforms import quat_to_mat
@@ -92,16 +92,6 @@ def hold_one(
         base_drift=float(np.linalg.norm(base_pose(model, data)[0] - xy0)),
         fell=bool(fell),
     )
-
-
-def grid_targets(cfg: EvalConfig, frame_height: float) -> list[np.ndarray]:
-    """The grid eval's reach targets in the command frame (`wbc.evaluate`'s reach set)."""
-    return [
-        np.array([d * np.cos(y), d * np.sin(y), h - frame_height])
-        for h in cfg.ee_heights
-        for d in cfg.ee_distances
-        for y in cfg.ee_yaws
-    ]
 
 
 def summary(results: list[HoldResult]) -> dict:
@@ -173,7 +163,7 @@ def main(argv: list[str] | None = None) -> dict:
             a.seconds,
             a.measure_seconds,
         )
-        for t in grid_targets(grid, frame_height)
+        for t in map(np.asarray, reach_targets(grid, frame_height))
     ]
     out = {
         "checkpoint": a.checkpoint,

@@ -195,6 +195,17 @@ class EvalGrid:
         return int(self.twist.shape[0])
 
 
+def reach_targets(cfg: EvalConfig, frame_height: float) -> list[tuple[float, float, float]]:
+    """The reach set's EE positions in the command frame: every height x distance x yaw of the
+    grid, `frame_height` being the command-frame origin's height above the ground [m]."""
+    return [
+        (d * math.cos(y), d * math.sin(y), h - frame_height)
+        for h in cfg.ee_heights
+        for d in cfg.ee_distances
+        for y in cfg.ee_yaws
+    ]
+
+
 def make_grid(cfg: EvalConfig, env: WholeBodyEnv, *, walk: bool = True) -> EvalGrid:
     """The evaluation batch for `env` (its command frame height, pointing orientation, limits).
 
@@ -216,12 +227,7 @@ def make_grid(cfg: EvalConfig, env: WholeBodyEnv, *, walk: bool = True) -> EvalG
                 raise ValueError(
                     f"EvalConfig.{name} value {v} is outside the task's CommandLimits {(lo, hi)}"
                 )
-    reach_pos = [
-        (d * math.cos(y), d * math.sin(y), h - c.frame_height)
-        for h in cfg.ee_heights
-        for d in cfg.ee_distances
-        for y in cfg.ee_yaws
-    ]
+    reach_pos = reach_targets(cfg, c.frame_height)
     twists = [(0.0, 0.0, 0.0)] * len(reach_pos)
     positions = list(reach_pos)
     if walk:
