@@ -26,8 +26,8 @@ import numpy as np
 from envs import robot
 from wbc.command import Command
 from wbc.controller import command_frame, make_controller
-from wbc.evaluate import REACH_ORIENTATIONS, EvalConfig, reach_targets
-from wbc.task import TaskConfig, WholeBodyEnv
+from wbc.evaluate import REACH_ORIENTATIONS, EvalConfig, reach_targets, window_sway
+from wbc.task import CommandConfig, TaskConfig, WholeBodyEnv
 from wbc.teleop.experts import base_pose, ee_pose, expert_config_for, world_to_command
 from wbc.teleop.transforms import quat_to_mat
 
@@ -55,19 +55,20 @@ def target_rotation(env: WholeBodyEnv, p_cmd: np.ndarray, orientation: str) -> n
 def hold_one(
     model,
     controller,
+    cmd_cfg: CommandConfig,
     rot_cmd: np.ndarray,
     p_cmd: np.ndarray,
     seconds: float,
     measure_seconds: float,
 ) -> HoldResult:
     """Reset the robot to its default stance, fix the target (command-frame pose `p_cmd`,
-    `rot_cmd` at the start) in the world, and hold it."""
+    `rot_cmd` at the start) in the world, and hold it. `cmd_cfg` is the controller's command
+    frame."""
     data = mujoco.MjData(model)
     data.qpos[:] = robot.default_qpos(model)
     data.ctrl[:] = robot.default_ctrl(model)
     mujoco.mj_forward(model, data)
     controller.reset(model, data)
-    cmd_cfg = expert_config_for(controller).command
     trunk = model.body(robot.TRUNK_BODY).id
     origin, frame_rot = command_frame(data, trunk, cmd_cfg)
     target = origin + frame_rot @ p_cmd
@@ -88,7 +89,8 @@ def hold_one(
     return HoldResult(
         target=tuple(float(x) for x in target),
         ee_err=float(np.linalg.norm(last - target, axis=1).mean()),
-        sway=float(np.sqrt(np.mean(np.sum(np.square(last - last.mean(0)), axis=1)))),
+        # The grid eval's "EE world sway", on this one episode (every step alive).
+        sway=float(window_sway(ee[:, None], np.ones((steps, 1), bool), window)[0]),
         base_drift=float(np.linalg.norm(base_pose(model, data)[0] - xy0)),
         fell=bool(fell),
     )
@@ -151,19 +153,20 @@ def main(argv: list[str] | None = None) -> dict:
     controller = make_controller(a.controller, a.checkpoint)
     solver = robot.SolverSettings.fast() if a.solver == "fast" else robot.SolverSettings()
     model = robot.load_model(a.collisions, solver=solver)
-    frame_height = expert_config_for(controller).command.frame_height
+    cmd_cfg = expert_config_for(controller).command  # the frame its commands are in
     # The policy's own env gives the grid's poses; the default task's for other controllers.
     env = getattr(controller, "env", None) or WholeBodyEnv(TaskConfig())
     results = [
         hold_one(
             model,
             controller,
+            cmd_cfg,
             target_rotation(env, t, a.orientation),
             t,
             a.seconds,
             a.measure_seconds,
         )
-        for t in map(np.asarray, reach_targets(grid, frame_height))
+        for t in map(np.asarray, reach_targets(grid, cmd_cfg.frame_height))
     ]
     out = {
         "checkpoint": a.checkpoint,
@@ -178,14 +181,13 @@ def main(argv: list[str] | None = None) -> dict:
     }
     Path(a.out).mkdir(parents=True, exist_ok=True)
     (Path(a.out) / "hold.json").write_text(json.dumps(out, indent=2) + "\n")
-    s = out
     print(
         f"{a.checkpoint} ({a.controller}, {a.orientation}, {a.collisions} collisions, {a.solver} "
-        f"solver, {s['targets']} targets): world EE err "
-        f"{s['ee_err_cm']['median']:.1f} / {s['ee_err_cm']['p90']:.1f} cm, sway "
-        f"{s['sway_cm']['median']:.1f} / {s['sway_cm']['p90']:.1f} cm, base drift "
-        f"{s['base_drift_cm']['median']:.1f} / {s['base_drift_cm']['p90']:.1f} cm "
-        f"(median / p90), falls {s['falls']}"
+        f"solver, {out['targets']} targets): world EE err "
+        f"{out['ee_err_cm']['median']:.1f} / {out['ee_err_cm']['p90']:.1f} cm, sway "
+        f"{out['sway_cm']['median']:.1f} / {out['sway_cm']['p90']:.1f} cm, base drift "
+        f"{out['base_drift_cm']['median']:.1f} / {out['base_drift_cm']['p90']:.1f} cm "
+        f"(median / p90), falls {out['falls']}"
     )
     return out
 

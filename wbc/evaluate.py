@@ -501,7 +501,7 @@ def _window_means(x: np.ndarray, alive: np.ndarray, window: int) -> np.ndarray:
         return np.where(count > 0, (x * a).sum(axis=0) / np.maximum(count, 1), np.nan)
 
 
-def _window_sway(pos: np.ndarray, alive: np.ndarray, window: int) -> np.ndarray:
+def window_sway(pos: np.ndarray, alive: np.ndarray, window: int) -> np.ndarray:
     """(T, N, 3) -> (N,) RMS distance from the mean position over the last `window` alive steps."""
     mean = np.stack([_window_means(p, alive, window) for p in np.moveaxis(pos, -1, 0)], axis=-1)
     return np.sqrt(_window_means(np.sum(np.square(pos - mean), axis=-1), alive, window))
@@ -545,7 +545,7 @@ def summarize(
         reached_z=tuple(float(z) for z in means["ee_world_z"][reach]),
         reach_err_cm=tuple(float(e) * 100.0 for e in means["ee_pos_err"][reach]),
         wall_s=wall_s,
-        ee_sway_cm=Stat.of(_window_sway(trace["ee_world_pos"], alive, window)[reach], 100.0),
+        ee_sway_cm=Stat.of(window_sway(trace["ee_world_pos"], alive, window)[reach], 100.0),
     )
 
 

@@ -21,7 +21,6 @@ from wbc.evaluate import (
     EvalResult,
     ModeResult,
     Stat,
-    _window_sway,
     eval_task,
     load_result,
     make_grid,
@@ -30,6 +29,7 @@ from wbc.evaluate import (
     result_to_dict,
     run_grid,
     summarize,
+    window_sway,
     workspace_plot,
     write_report,
 )
@@ -174,8 +174,8 @@ def test_window_sway_is_rms_distance_from_the_mean_over_alive_steps():
     pos[:, 0, 0] = [0.01, -0.01, 0.01, -0.01]
     pos[3, 1] = [5.0, 5.0, 5.0]
     alive = np.array([[1, 1], [1, 1], [1, 1], [1, 0]], float)
-    np.testing.assert_allclose(_window_sway(pos, alive, 4), [0.01, 0.0], atol=1e-12)
-    assert np.isnan(_window_sway(pos, np.zeros((4, 2)), 4)).all()
+    np.testing.assert_allclose(window_sway(pos, alive, 4), [0.01, 0.0], atol=1e-12)
+    assert np.isnan(window_sway(pos, np.zeros((4, 2)), 4)).all()
 
 
 def _hand_made() -> EvalResult:
