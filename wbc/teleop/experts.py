@@ -130,6 +130,10 @@ class ExpertConfig:
         times the EE error per second (integral action), so a controller's steady offset is
         corrected the way a person corrects what they see. 0 commands the target as is.
       servo_max: [m] bound on that correction.
+      hold_world: a phase without a target (closing the jaws, letting go) keeps the hand at the
+        last world target, re-expressed in the command frame each step, as a person keeps a hand
+        still on an object while the robot under it moves. False keeps the last command, fixed
+        in the trunk's frame, so the hand goes wherever the trunk drifts.
     """
 
     noise: OperatorNoise = dataclasses.field(default_factory=OperatorNoise)
@@ -143,6 +147,7 @@ class ExpertConfig:
     base_hold: BaseHold = dataclasses.field(default_factory=BaseHold)
     servo_gain: float = 0.0
     servo_max: float = 0.08
+    hold_world: bool = False
 
 
 def expert_config_for(controller: object) -> ExpertConfig:
@@ -232,6 +237,7 @@ class ScriptedExpert:
         self.source.set_target(ee_pos=pos, ee_quat=quat, gripper=0.0)
         self._anchor = self.base_goal(*base_pose(model, data))
         self._servo, self._t_last = np.zeros(3), 0.0
+        self._held: tuple[np.ndarray, np.ndarray] | None = None  # last world target
         self._i, self._t0 = 0, 0.0
         self._enter(0.0)
         return self.source._command
@@ -253,8 +259,13 @@ class ScriptedExpert:
             self.source.set_target(base_twist=self.cfg.base_hold.twist(*self._anchor, xy, yaw))
         if not self.finished:
             ph = self.phases[self._i]
-            if ph.target is not None:
-                pos, rot = ph.target(model, data)
+            target = ph.target(model, data) if ph.target is not None else None
+            if target is not None:
+                self._held = target
+            elif self.cfg.hold_world:
+                target = self._held
+            if target is not None:
+                pos, rot = target
                 if self.cfg.servo_gain > 0:
                     err = np.asarray(pos) - ee_pose(model, data)[0]
                     servo = self._servo + self.cfg.servo_gain * dt * err
@@ -269,9 +280,7 @@ class ScriptedExpert:
             elapsed = t - self._t0
             reached = True
             if ph.tol is not None and ph.target is not None:
-                reached = (
-                    np.linalg.norm(ee_pose(model, data)[0] - ph.target(model, data)[0]) < ph.tol
-                )
+                reached = np.linalg.norm(ee_pose(model, data)[0] - target[0]) < ph.tol
             if ph.base_tol is not None:
                 xy, _ = base_pose(model, data)
                 reached = reached and float(np.linalg.norm(xy - self._anchor[0])) < ph.base_tol
