@@ -153,13 +153,19 @@ class ExpertConfig:
 def expert_config_for(controller: object) -> ExpertConfig:
     """Expert settings for `controller`: its command frame (`command_cfg`, e.g. a WBC
     checkpoint's `task.command`; the default frame for controllers that do not name one), and,
-    for controllers whose base moves (`moves_base`, the learned WBC), joystick base control and
-    visual servoing. The decoupled baseline stands still and integrates its own IK error."""
+    for controllers whose base moves (`moves_base`, the learned WBC), joystick base control,
+    visual servoing and world-fixed holds. The decoupled baseline stands still and integrates its
+    own IK error.
+
+    `hold_world` for the learned WBC: with `wbc-v4`, 30 I.D. seeds each, tabletop 3/30 and ground
+    6/30 against 2/30 and 4/30 without it, door 7/10 against 5/10, trash 0/30 either way
+    (docs/BENCHMARKS.md, "World-fixed holds")."""
     moves_base = bool(getattr(controller, "moves_base", False))
     return ExpertConfig(
         command=getattr(controller, "command_cfg", None) or CommandConfig(),
         base_hold=BaseHold(enabled=moves_base),
         servo_gain=1.0 if moves_base else 0.0,
+        hold_world=moves_base,
     )
 
 

@@ -5,9 +5,18 @@ import mujoco
 import numpy as np
 import pytest
 
+from envs import robot
 from envs.scenes import make_scene
 from wbc.controller import DecoupledController
-from wbc.teleop.experts import BaseHold, ExpertConfig, expert_config_for, make_expert
+from wbc.teleop.experts import (
+    BaseHold,
+    ExpertConfig,
+    expert_config_for,
+    make_expert,
+    world_to_command,
+)
+from wbc.teleop.shaping import RateLimits
+from wbc.teleop.transforms import axis_angle_to_mat, mat_to_quat
 
 
 def test_base_hold_deadzone_direction_and_cap():
@@ -39,6 +48,7 @@ def test_expert_config_for_gives_base_control_only_to_controllers_that_walk():
     assert not decoupled.base_hold.enabled and decoupled.servo_gain == 0.0
     walker = expert_config_for(_Walker())
     assert walker.base_hold.enabled and walker.servo_gain > 0.0
+    assert walker.hold_world and not decoupled.hold_world
     assert not ExpertConfig().base_hold.enabled  # the default keeps the base still
 
 
@@ -61,6 +71,46 @@ def test_floor_pick_walks_to_its_standoff_only_when_the_base_moves(task):
     xy, yaw = standing.base_goal(np.array([0.1, 0.2]), 0.3)
     np.testing.assert_allclose(xy, [0.1, 0.2])
     assert yaw == 0.3
+
+
+def _turn_trunk(model, data, yaw: float) -> None:
+    """Rotate the robot's free joint about z by `yaw` (the trunk drifting under a still hand)."""
+    q = robot.RobotIndex.from_model(model).root_qpos
+    data.qpos[q + 3 : q + 7] = mat_to_quat(axis_angle_to_mat([0, 0, 1], yaw))
+    mujoco.mj_forward(model, data)
+
+
+@pytest.mark.parametrize("hold_world", [True, False])
+def test_target_less_phase_holds_the_last_world_target(hold_world):
+    """Closing the jaws (no target of its own): with `hold_world` the command follows the trunk's
+    turn so that the hand stays on the grasp point; without it the command stays put in the
+    trunk's frame."""
+    scene = make_scene("tabletop_grasp")
+    variant = scene.sample(0, "id")
+    model, data = scene.build(variant)
+    scene.reset(model, data, variant)
+    cfg = ExpertConfig(
+        hold_world=hold_world, rate=RateLimits(ee_speed=100.0, ee_angular_speed=100.0)
+    )
+    expert = make_expert(scene, variant, cfg, seed=0)
+    expert.reset(model, data)
+    names = [p.name for p in expert.phases]
+    expert._i = names.index("down")
+    expert._enter(0.0)
+    expert.command(0.0, model, data)
+    grasp_pos, grasp_rot = expert.phases[expert._i].target(model, data)
+    expert._i = names.index("close")
+    expert._enter(0.02)
+    before = expert.source._target.ee_pos.copy()
+    _turn_trunk(model, data, 0.3)
+    expert.command(0.04, model, data)
+    after = expert.source._target.ee_pos
+    if hold_world:
+        want, _ = world_to_command(model, data, grasp_pos, grasp_rot, cfg.command)
+        np.testing.assert_allclose(after, want, atol=1e-6)
+        assert np.linalg.norm(after - before) > 0.05
+    else:
+        np.testing.assert_allclose(after, before, atol=1e-9)
 
 
 def test_shelf_retry_aims_at_where_the_object_is_now():
