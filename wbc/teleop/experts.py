@@ -46,7 +46,8 @@ class Phase:
     Attributes:
       name: for logs.
       target: (model, data) -> ((3,) EE world position, (3, 3) EE world rotation), or None to
-        hold the current target.
+        hold the current target (the last world target with `ExpertConfig.hold_world`, else the
+        last command).
       gripper: 0 open / 1 closed (None keeps the previous).
       tol: position tolerance [m] that ends the phase (None: only the timeout ends it).
       timeout: [s].
@@ -158,7 +159,7 @@ def expert_config_for(controller: object) -> ExpertConfig:
     own IK error.
 
     `hold_world` for the learned WBC: with `wbc-v4`, 30 I.D. seeds each, tabletop 3/30 and ground
-    6/30 against 2/30 and 4/30 without it, door 7/10 against 5/10, trash 0/30 either way
+    6/30 against 2/30 and 4/30 without it, door 23/30 against 19/30, trash 0/30 either way
     (docs/BENCHMARKS.md, "World-fixed holds")."""
     moves_base = bool(getattr(controller, "moves_base", False))
     return ExpertConfig(
