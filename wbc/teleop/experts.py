@@ -158,9 +158,10 @@ def expert_config_for(controller: object) -> ExpertConfig:
     visual servoing and world-fixed holds. The decoupled baseline stands still and integrates its
     own IK error.
 
-    `hold_world` for the learned WBC: with `wbc-v4`, 30 I.D. seeds each, tabletop 3/30 and ground
-    6/30 against 2/30 and 4/30 without it, door 23/30 against 19/30, trash 0/30 either way
-    (docs/BENCHMARKS.md, "World-fixed holds")."""
+    `hold_world` is on for the learned WBC because an operator keeps the hand on the object
+    while the robot under it moves. With `wbc-v4` it changes the success rates by no more than
+    the seed noise: tabletop, ground, trash and door 32 against 25 of 120 I.D. episodes, 24
+    against 25 O.O.D. (docs/BENCHMARKS.md, "World-fixed holds")."""
     moves_base = bool(getattr(controller, "moves_base", False))
     return ExpertConfig(
         command=getattr(controller, "command_cfg", None) or CommandConfig(),
