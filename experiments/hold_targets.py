@@ -6,10 +6,11 @@
 The grid eval (`experiments/eval_wbc.py`) runs the training model in MJX and holds each EE goal
 in the moving command frame. The experts instead hold a *world* target (the object) and
 re-express it in the command frame every control step, on the scenes' full model (C MuJoCo,
-self-contacts; `--collisions feet --solver fast` gives the training env's model instead). This script measures that loop: for each reach target of `wbc.evaluate.EvalConfig`'s
-grid (heights x distances x yaws, fixed in the world at the start pose), zero twist, gripper
-open, it reports the world EE error and sway over the last `--measure-seconds` and the trunk's
-drift. Writes `hold.json` into `--out` and prints a one-line summary.
+self-contacts; `--collisions feet --solver fast` gives the training env's model instead). This
+script measures that loop: for each reach target of `wbc.evaluate.EvalConfig`'s grid (heights x
+distances x yaws, fixed in the world at the start pose), zero twist, gripper open, it reports
+the world EE error and sway over the last `--measure-seconds` and the trunk's drift. Writes
+`hold.json` into `--out` and prints a one-line summary.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from envs import robot
 from wbc.command import Command
 from wbc.controller import command_frame, make_controller
 from wbc.evaluate import REACH_ORIENTATIONS, EvalConfig, reach_targets, window_sway
-from wbc.task import CommandConfig, TaskConfig, WholeBodyEnv
+from wbc.task import FALL_HEIGHT, FALL_UPRIGHT, CommandConfig, TaskConfig, WholeBodyEnv
 from wbc.teleop.experts import base_pose, ee_pose, expert_config_for, world_to_command
 from wbc.teleop.transforms import quat_to_mat
 
@@ -83,8 +84,8 @@ def hold_one(
         data.ctrl[:] = controller(data, cmd)
         mujoco.mj_step(model, data, nstep=substeps)
         ee[k] = ee_pose(model, data)[0]
-        # The training env's termination: trunk below 0.2 m or tilted over 60 degrees.
-        fell = fell or data.xpos[trunk][2] < 0.2 or data.xmat[trunk][8] < 0.5
+        # The training env's fall: trunk too low or tilted too far (`wbc.task.FALL_*`).
+        fell = fell or data.xpos[trunk][2] < FALL_HEIGHT or data.xmat[trunk][8] < FALL_UPRIGHT
     last = ee[-window:]
     return HoldResult(
         target=tuple(float(x) for x in target),

@@ -43,6 +43,11 @@ Mode = Literal["whole_body", "decoupled", "arm_only"]
 MODES = ("whole_body", "decoupled", "arm_only")
 ArmPrior = Literal["ik", "none"]
 ARM_PRIORS = ("ik", "none")
+# An episode ends when the trunk falls: below this height [m], or its z axis tilted more than 60
+# degrees from the vertical (z axis . world z below FALL_UPRIGHT). C MuJoCo loops that report
+# falls (experiments/hold_targets.py) use the same two numbers.
+FALL_HEIGHT = 0.2
+FALL_UPRIGHT = 0.5
 
 
 @dataclasses.dataclass(frozen=True)
@@ -463,7 +468,7 @@ class WholeBodyEnv:
         air_time = info.feet_air_time + cfg.ctrl_dt
 
         moving = (jnp.linalg.norm(info.command.base_twist) > 0.1).astype(jnp.float32)
-        fell = (kin.gravity_body[2] > -0.5) | (kin.base_pos[2] < 0.2)
+        fell = (kin.gravity_body[2] > -FALL_UPRIGHT) | (kin.base_pos[2] < FALL_HEIGHT)
         self_collision = jnp.any(kin.penetration[: len(robot.ARM_PROBES)] > 0)
         bad = ~jnp.all(jnp.isfinite(data.qpos)) | ~jnp.all(jnp.isfinite(data.qvel))
         terminated = fell | self_collision | bad

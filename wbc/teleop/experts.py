@@ -267,6 +267,7 @@ class ScriptedExpert:
             self.source.set_target(base_twist=self.cfg.base_hold.twist(*self._anchor, xy, yaw))
         if not self.finished:
             ph = self.phases[self._i]
+            ee = ee_pose(model, data)[0]
             target = ph.target(model, data) if ph.target is not None else None
             if target is not None:
                 self._held = target
@@ -275,7 +276,7 @@ class ScriptedExpert:
             if target is not None:
                 pos, rot = target
                 if self.cfg.servo_gain > 0:
-                    err = np.asarray(pos) - ee_pose(model, data)[0]
+                    err = np.asarray(pos) - ee
                     servo = self._servo + self.cfg.servo_gain * dt * err
                     n = float(np.linalg.norm(servo))
                     self._servo = servo * min(1.0, self.cfg.servo_max / n) if n > 0 else servo
@@ -288,7 +289,7 @@ class ScriptedExpert:
             elapsed = t - self._t0
             reached = True
             if ph.tol is not None and ph.target is not None:
-                reached = np.linalg.norm(ee_pose(model, data)[0] - target[0]) < ph.tol
+                reached = np.linalg.norm(ee - target[0]) < ph.tol
             if ph.base_tol is not None:
                 xy, _ = base_pose(model, data)
                 reached = reached and float(np.linalg.norm(xy - self._anchor[0])) < ph.base_tol
