@@ -15,6 +15,7 @@ import argparse
 import json
 import os
 import time
+from collections import Counter
 from pathlib import Path
 
 from envs.scenes import SCENES, make_scene
@@ -31,6 +32,7 @@ def success_rates(
     expert_cfg = expert_config_for(controller)  # commands in the controller's frame
     ok = retries = diverged = 0
     fails = []
+    timeouts, failed_checks, cut_in = Counter(), Counter(), Counter()
     t0 = time.perf_counter()
     for seed in range(episodes):
         variant = scene.sample(seed, split)
@@ -40,8 +42,14 @@ def success_rates(
         ok += int(r.success)
         retries += r.retries
         diverged += int(r.diverged)
+        for _, phase, outcome in expert.events:
+            if outcome == "timeout":
+                timeouts[phase] += 1
+            elif outcome == "check_failed":
+                failed_checks[phase] += 1
         if not r.success:
             fails.append(seed)
+            cut_in[expert.phase] += 1
     return {
         "task": task,
         "split": split,
@@ -51,6 +59,13 @@ def success_rates(
         "retries": retries,
         "diverged": diverged,
         "failed_seeds": fails,
+        # Where attempts went wrong, summed over the episodes: phases that ended on their
+        # timeout, not at their target; checks that failed (each one a retry, or the last
+        # attempt); and the phase each failed episode was in when it ended ("done": the script
+        # ran out, retries spent).
+        "phase_timeouts": dict(timeouts),
+        "failed_checks": dict(failed_checks),
+        "failed_in_phase": dict(cut_in),
         "wall_s": round(time.perf_counter() - t0, 1),
     }
 

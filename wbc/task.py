@@ -117,6 +117,14 @@ class CommandConfig:
     limits: CommandLimits = CommandLimits()
     twist_resample_seconds: float = 3.0
     zero_twist_prob: float = 0.25
+    # Creep twists: with this probability a non-zero twist is redrawn with its norm (over vx, vy,
+    # yaw rate) in `creep_speed`, the slow nudges an operator gives to place the base. Of the
+    # uniform draws from the full ranges, 4 % have a norm below 0.3, and `stand_still` and
+    # `feet_off_ground` treat a norm below 0.1 as standing: `wbc-v4` answered 0.05-0.15 m/s
+    # joystick pushes by standing 6-12 cm from its goal for seconds (a ground grasp, I.D. seed 0).
+    # 0 keeps the sampling of the checkpoints trained before this option.
+    creep_twist_prob: float = 0.0
+    creep_speed: tuple[float, float] = (0.12, 0.3)
     ee_radius: tuple[float, float] = (0.4, 0.95)
     ee_pitch: tuple[float, float] = (-1.2566, 1.0472)  # + = above the frame origin
     ee_yaw: tuple[float, float] = (-1.2, 1.2)
@@ -140,11 +148,17 @@ class CommandConfig:
     frame_forward: float = 0.3  # [VBC] arm mount x on the trunk [m]
 
     def __post_init__(self):
-        for name in ("ee_radius", "ee_traj_seconds", "ee_hold_seconds", "ee_world_z"):
+        for name in (
+            "ee_radius",
+            "ee_traj_seconds",
+            "ee_hold_seconds",
+            "ee_world_z",
+            "creep_speed",
+        ):
             lo, hi = getattr(self, name)
             if not 0 <= lo <= hi:
                 raise ValueError(f"CommandConfig.{name}={lo, hi} must satisfy 0 <= lo <= hi")
-        for name in ("zero_twist_prob", "top_down_prob", "gripper_close_prob"):
+        for name in ("zero_twist_prob", "top_down_prob", "gripper_close_prob", "creep_twist_prob"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"CommandConfig.{name}={getattr(self, name)} not in [0, 1]")
 
@@ -820,7 +834,14 @@ class WholeBodyEnv:
         lo = jnp.array([lim.vx[0], lim.vy[0], lim.yaw_rate[0]])
         hi = jnp.array([lim.vx[1], lim.vy[1], lim.yaw_rate[1]])
         twist = jax.random.uniform(k1, (3,), minval=lo, maxval=hi)
-        zero = jax.random.uniform(k2) < self.cfg.command.zero_twist_prob
+        c = self.cfg.command
+        # Keys of their own (fold_in), so the draws match the runs before creep_twist_prob.
+        k_creep, k_speed = jax.random.split(jax.random.fold_in(key, 1))
+        creep = jax.random.uniform(k_creep) < c.creep_twist_prob
+        speed = jax.random.uniform(k_speed, (), minval=c.creep_speed[0], maxval=c.creep_speed[1])
+        slow = twist * speed / jnp.maximum(jnp.linalg.norm(twist), 1e-6)
+        twist = jnp.where(creep, jnp.clip(slow, lo, hi), twist)
+        zero = jax.random.uniform(k2) < c.zero_twist_prob
         if self.cfg.mode == "arm_only":
             zero = jnp.array(True)
         return jnp.where(zero, jnp.zeros(3), twist)

@@ -200,6 +200,38 @@ def test_gripper_commands_follow_gripper_close_prob(env, options_env):
     # Reset and step put it into the command: checked in the vmapped rollout test.
 
 
+def test_creep_twists_are_slow_and_default_sampling_is_unchanged(env):
+    keys = jax.random.split(jax.random.PRNGKey(7), 512)
+    twists = np.asarray(jax.vmap(env._sample_twist)(keys))
+    # creep_twist_prob 0 (the default): the uniform draw of the key's first split, or zero.
+    lim = env.cfg.command.limits
+    lo = jnp.array([lim.vx[0], lim.vy[0], lim.yaw_rate[0]])
+    hi = jnp.array([lim.vx[1], lim.vy[1], lim.yaw_rate[1]])
+    draw = jax.vmap(
+        lambda k: jax.random.uniform(jax.random.split(k)[0], (3,), minval=lo, maxval=hi)
+    )
+    uniform = np.asarray(draw(keys))
+    moving = np.linalg.norm(twists, axis=1) > 0
+    assert 0.6 < moving.mean() < 0.9  # zero_twist_prob 0.25
+    np.testing.assert_array_equal(twists[moving], uniform[moving])
+
+    cmd = dataclasses.replace(env.cfg.command, creep_twist_prob=0.5)
+    creeper = WholeBodyEnv(dataclasses.replace(env.cfg, command=cmd))
+    slow = np.asarray(jax.vmap(creeper._sample_twist)(keys))
+    norm = np.linalg.norm(slow, axis=1)
+    np.testing.assert_array_equal(norm > 0, moving)  # the zero-twist draws are the same
+    changed = moving & np.any(slow != uniform, axis=1)
+    assert 0.4 < changed.sum() / moving.sum() < 0.6
+    assert np.all(
+        (norm[changed] >= cmd.creep_speed[0] - 1e-6) & (norm[changed] <= cmd.creep_speed[1] + 1e-6)
+    )
+    # A creep twist keeps the direction of the uniform draw it replaces.
+    u = uniform[changed]
+    np.testing.assert_allclose(
+        slow[changed] / norm[changed, None], u / np.linalg.norm(u, axis=1, keepdims=True), atol=1e-5
+    )
+
+
 def test_ee_still_charges_the_hand_speed_in_the_world_during_held_goals_only():
     """The term is |EE displacement / ctrl_dt|^2 over the step, gated on a held goal (its
     trajectory done) and a zero twist; here half the twists are zero and goals hold 1-2 s."""

@@ -70,6 +70,14 @@ class Phase:
     ee_speed: float | None = None
 
 
+def _push(err: float, deadzone: float, gain: float, least: float, most: float) -> float:
+    """Stick deflection for an error >= 0: none inside the deadzone, else proportional to the
+    excess, within [least, most]."""
+    if err <= deadzone:
+        return 0.0
+    return float(np.clip(gain * (err - deadzone), least, most))
+
+
 @dataclasses.dataclass(frozen=True)
 class BaseHold:
     """Station keeping through the joystick: a person nudges it when the robot creeps.
@@ -88,6 +96,9 @@ class BaseHold:
       yaw_deadzone: [rad].
       max_speed: [m/s] cap on the corrective speed.
       max_yaw_rate: [rad/s].
+      min_speed: [m/s] the least push beyond the deadzone, as a person pushes the stick past
+        where the robot starts to step. 0: proportional all the way down.
+      min_yaw_rate: [rad/s] the same for the heading.
     """
 
     enabled: bool = False
@@ -97,6 +108,8 @@ class BaseHold:
     yaw_deadzone: float = 0.03
     max_speed: float = 0.3
     max_yaw_rate: float = 0.5
+    min_speed: float = 0.0
+    min_yaw_rate: float = 0.0
 
     def twist(
         self, anchor_xy: np.ndarray, anchor_yaw: float, xy: np.ndarray, yaw: float
@@ -105,11 +118,11 @@ class BaseHold:
         c, s = np.cos(yaw), np.sin(yaw)
         err = np.array([[c, s], [-s, c]]) @ (np.asarray(anchor_xy) - np.asarray(xy))
         dist = float(np.linalg.norm(err))
-        speed = min(self.gain * max(dist - self.deadzone, 0.0), self.max_speed)
+        speed = _push(dist, self.deadzone, self.gain, self.min_speed, self.max_speed)
         v = err / dist * speed if dist > 0 else np.zeros(2)
         yaw_err = wrap_angle(anchor_yaw - yaw)
-        w = np.sign(yaw_err) * min(
-            self.yaw_gain * max(abs(yaw_err) - self.yaw_deadzone, 0.0), self.max_yaw_rate
+        w = np.sign(yaw_err) * _push(
+            abs(yaw_err), self.yaw_deadzone, self.yaw_gain, self.min_yaw_rate, self.max_yaw_rate
         )
         return np.array([v[0], v[1], w])
 
@@ -200,7 +213,11 @@ def ee_pose(model, data) -> tuple[np.ndarray, np.ndarray]:
 
 
 class ScriptedExpert:
-    """Runs a phase script for one scene variant; `command(t, model, data)` each control step."""
+    """Runs a phase script for one scene variant; `command(t, model, data)` each control step.
+
+    `events` logs how each phase ended, and `phase` is the one running (or "done"), so a failed
+    episode tells where it failed: a phase that timed out (the controller did not get the hand
+    there), a check that failed (the object not in the jaws), or a phase cut by the time limit."""
 
     def __init__(
         self, scene: Scene, variant: SceneVariant, cfg: ExpertConfig | None = None, seed: int = 0
@@ -212,6 +229,9 @@ class ScriptedExpert:
         self.offset = self.rng.normal(0.0, self.cfg.offset_std, 3)
         self.phases = self.script()
         self.retries = 0
+        # (time [s], phase, "reached" | "timeout" | "check_failed") as phases end: where an
+        # attempt went wrong (experiments/expert_success.py sums them per task).
+        self.events: list[tuple[float, str, str]] = []
         self._i, self._t0, self._min = 0, 0.0, 0.0
         self._started = False
 
@@ -247,6 +267,7 @@ class ScriptedExpert:
         self._servo, self._t_last = np.zeros(3), 0.0
         self._held: tuple[np.ndarray, np.ndarray] | None = None  # last world target
         self._i, self._t0 = 0, 0.0
+        self.events: list[tuple[float, str, str]] = []
         self._enter(0.0)
         return self.source._command
 
@@ -294,11 +315,11 @@ class ScriptedExpert:
                 xy, _ = base_pose(model, data)
                 reached = reached and float(np.linalg.norm(xy - self._anchor[0])) < ph.base_tol
             if elapsed >= self._min and (reached or elapsed > ph.timeout):
-                if (
-                    ph.check is not None
-                    and not ph.check(model, data)
-                    and self.retries < self.cfg.max_retries
-                ):
+                self.events.append((t, ph.name, "reached" if reached else "timeout"))
+                failed = ph.check is not None and not ph.check(model, data)
+                if failed:
+                    self.events.append((t, ph.name, "check_failed"))
+                if failed and self.retries < self.cfg.max_retries:
                     self.retries += 1
                     self._i = self.restart_index()
                 else:

@@ -113,6 +113,31 @@ def test_target_less_phase_holds_the_last_world_target(hold_world):
         np.testing.assert_allclose(after, before, atol=1e-9)
 
 
+def test_events_log_a_timeout_and_a_failed_check_then_the_retry():
+    """A lift that never gets there (the sim is not stepped) with the cube still on the table:
+    the phase ends on its timeout, its grasp check fails, and the expert goes back to the
+    approach; the log says so, which is what expert_success.py sums."""
+    scene = make_scene("tabletop_grasp")
+    variant = scene.sample(0, "id")
+    model, data = scene.build(variant)
+    scene.reset(model, data, variant)
+    expert = make_expert(scene, variant, ExpertConfig(), seed=0)
+    expert.reset(model, data)
+    names = [p.name for p in expert.phases]
+    expert._i = names.index("lift")
+    expert._enter(0.0)
+    timeout = expert.phases[expert._i].timeout
+    t = 0.0
+    while expert.phase == "lift":
+        t += 0.02
+        expert.command(t, model, data)
+        assert t < timeout + 0.1, "the lift phase never ended"
+    assert t > timeout
+    assert expert.events == [(t, "lift", "timeout"), (t, "lift", "check_failed")]
+    assert expert.retries == 1
+    assert expert.phase == names[expert.restart_index()]
+
+
 def test_shelf_retry_aims_at_where_the_object_is_now():
     scene = make_scene("shelf_rearrange")
     variant = scene.sample(0, "id")
