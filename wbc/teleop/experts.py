@@ -70,14 +70,6 @@ class Phase:
     ee_speed: float | None = None
 
 
-def _push(err: float, deadzone: float, gain: float, least: float, most: float) -> float:
-    """Stick deflection for an error >= 0: none inside the deadzone, else proportional to the
-    excess, within [least, most]."""
-    if err <= deadzone:
-        return 0.0
-    return float(np.clip(gain * (err - deadzone), least, most))
-
-
 @dataclasses.dataclass(frozen=True)
 class BaseHold:
     """Station keeping through the joystick: a person nudges it when the robot creeps.
@@ -96,9 +88,6 @@ class BaseHold:
       yaw_deadzone: [rad].
       max_speed: [m/s] cap on the corrective speed.
       max_yaw_rate: [rad/s].
-      min_speed: [m/s] the least push beyond the deadzone, as a person pushes the stick past
-        where the robot starts to step. 0: proportional all the way down.
-      min_yaw_rate: [rad/s] the same for the heading.
     """
 
     enabled: bool = False
@@ -108,8 +97,6 @@ class BaseHold:
     yaw_deadzone: float = 0.03
     max_speed: float = 0.3
     max_yaw_rate: float = 0.5
-    min_speed: float = 0.0
-    min_yaw_rate: float = 0.0
 
     def twist(
         self, anchor_xy: np.ndarray, anchor_yaw: float, xy: np.ndarray, yaw: float
@@ -118,11 +105,11 @@ class BaseHold:
         c, s = np.cos(yaw), np.sin(yaw)
         err = np.array([[c, s], [-s, c]]) @ (np.asarray(anchor_xy) - np.asarray(xy))
         dist = float(np.linalg.norm(err))
-        speed = _push(dist, self.deadzone, self.gain, self.min_speed, self.max_speed)
+        speed = min(self.gain * max(dist - self.deadzone, 0.0), self.max_speed)
         v = err / dist * speed if dist > 0 else np.zeros(2)
         yaw_err = wrap_angle(anchor_yaw - yaw)
-        w = np.sign(yaw_err) * _push(
-            abs(yaw_err), self.yaw_deadzone, self.yaw_gain, self.min_yaw_rate, self.max_yaw_rate
+        w = np.sign(yaw_err) * min(
+            self.yaw_gain * max(abs(yaw_err) - self.yaw_deadzone, 0.0), self.max_yaw_rate
         )
         return np.array([v[0], v[1], w])
 
