@@ -1,0 +1,22 @@
+"""`experiments/expert_success.py`: expert success rates, with where the attempts went wrong."""
+
+import json
+
+from experiments.expert_success import main
+
+
+def test_counts_successes_and_sums_the_expert_event_log(tmp_path):
+    # The standing IK arm (no policy to load), two I.D. tabletop episodes.
+    (row,) = main(
+        ["--tasks", "tabletop_grasp", "--splits", "id", "--episodes", "2", "--out", str(tmp_path)]
+    )
+    assert json.loads((tmp_path / "expert_success.json").read_text()) == [row]
+    assert (row["task"], row["split"], row["controller"]) == ("tabletop_grasp", "id", "decoupled")
+    assert row["episodes"] == 2 and 0 <= row["success"] <= 2
+    assert len(row["failed_seeds"]) == 2 - row["success"]
+    # One phase-end place per failed episode; each retry is a failed check.
+    assert sum(row["failed_in_phase"].values()) == 2 - row["success"]
+    assert sum(row["failed_checks"].values()) >= row["retries"]
+    phases = {"above", "down", "close", "lift", "hold", "done"}
+    assert set(row["failed_in_phase"]) <= phases
+    assert set(row["phase_timeouts"]) <= phases - {"done"}
