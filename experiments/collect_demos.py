@@ -1,7 +1,7 @@
 """Collect scripted-expert demonstrations for one skill scene, in ACT's episode layout.
 
     python experiments/collect_demos.py --task tabletop_grasp --episodes 50 --split id
-    python experiments/collect_demos.py --task door_open --episodes 30 --split ood --controller wbc
+    python experiments/collect_demos.py --task door_open --episodes 30 --split ood --controller decoupled
 
 Each episode: a scene variant (seeded: `--seed + i`), its scripted expert teleoperating through
 `wbc.teleop.ScriptedSource` -> `Command` -> the low-level controller -> C MuJoCo at 50 Hz control;
@@ -11,10 +11,11 @@ with the success flag of the scene's detector; `--only-success` drops failed one
 summary (episodes, expert success rate, frames, disk size; JSON as the last line, also written to
 `<out>/summary.json`) and writes `<out>/contact_sheet.png` (head | wrist frames of a few episodes).
 
-Controllers: `decoupled` (wbc.controller.DecoupledController: arm by DLS IK, legs standing; the
-default, fast), `wbc` (wbc.controller.WholeBodyPolicyController on `--checkpoint`, as the paper
-collects), or `module:Class` for any other `LowLevelController` (`reset(model, data)`,
-`__call__(data, command) -> ctrl`).
+Controllers: `wbc` (the default: wbc.controller.WholeBodyPolicyController on `--checkpoint`, the
+shipped whole-body policy, as the paper collects), `decoupled` (wbc.controller.DecoupledController:
+arm by DLS IK, legs standing; the baseline, and fast), or `module:Class` for any other
+`LowLevelController` (`reset(model, data)`, `__call__(data, command) -> ctrl`). The expert's
+success rate depends on the controller: docs/BENCHMARKS.md has both, per task and split.
 """
 
 from __future__ import annotations
@@ -64,7 +65,7 @@ class CollectConfig:
     out: str | None = None
     image_size: int = 224
     record_hz: float = 25.0
-    controller: str = "decoupled"
+    controller: str = "wbc"
     checkpoint: str = "checkpoints/wbc"
     only_success: bool = False
     sheet_episodes: int = 4

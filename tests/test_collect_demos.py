@@ -9,10 +9,6 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-pytest.importorskip(
-    "wbc.controller", reason="needs the lead's wbc/controller.py (DecoupledController)"
-)
-
 from experiments.collect_demos import CollectConfig, collect  # noqa: E402
 from skills.data import END_FRAMES, EpisodeFormatError, read_episode  # noqa: E402
 from wbc.command import COMMAND_SIZE  # noqa: E402
@@ -21,8 +17,10 @@ from wbc.command import COMMAND_SIZE  # noqa: E402
 @pytest.fixture(scope="module")
 def collected(tmp_path_factory):
     out = tmp_path_factory.mktemp("demos")
+    # The decoupled baseline: the file layout is the point here, not the learned policy (the WBC
+    # is the default; its forward pass runs in tests/wbc/test_controller.py).
     cfg = CollectConfig(task="tabletop_grasp", episodes=2, split="id", out=str(out), image_size=32,
-                        record_hz=10.0, sheet_episodes=2)  # fmt: skip
+                        record_hz=10.0, sheet_episodes=2, controller="decoupled")  # fmt: skip
     return out, collect(cfg, progress=False)
 
 
