@@ -835,12 +835,14 @@ class WholeBodyEnv:
         hi = jnp.array([lim.vx[1], lim.vy[1], lim.yaw_rate[1]])
         twist = jax.random.uniform(k1, (3,), minval=lo, maxval=hi)
         c = self.cfg.command
-        # Keys of their own (fold_in), so the draws match the runs before creep_twist_prob.
-        k_creep, k_speed = jax.random.split(jax.random.fold_in(key, 1))
-        creep = jax.random.uniform(k_creep) < c.creep_twist_prob
-        speed = jax.random.uniform(k_speed, (), minval=c.creep_speed[0], maxval=c.creep_speed[1])
-        slow = twist * speed / jnp.maximum(jnp.linalg.norm(twist), 1e-6)
-        twist = jnp.where(creep, jnp.clip(slow, lo, hi), twist)
+        if c.creep_twist_prob > 0:  # static: off, the env step compiles as before the option
+            # Keys of their own (fold_in), so the other draws match the runs without it.
+            k_creep, k_speed = jax.random.split(jax.random.fold_in(key, 1))
+            creep = jax.random.uniform(k_creep) < c.creep_twist_prob
+            lo_s, hi_s = c.creep_speed
+            speed = jax.random.uniform(k_speed, (), minval=lo_s, maxval=hi_s)
+            slow = twist * speed / jnp.maximum(jnp.linalg.norm(twist), 1e-6)
+            twist = jnp.where(creep, jnp.clip(slow, lo, hi), twist)
         zero = jax.random.uniform(k2) < c.zero_twist_prob
         if self.cfg.mode == "arm_only":
             zero = jnp.array(True)

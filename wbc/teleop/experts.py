@@ -254,7 +254,7 @@ class ScriptedExpert:
         self._servo, self._t_last = np.zeros(3), 0.0
         self._held: tuple[np.ndarray, np.ndarray] | None = None  # last world target
         self._i, self._t0 = 0, 0.0
-        self.events: list[tuple[float, str, str]] = []
+        self.events = []
         self._enter(0.0)
         return self.source._command
 
