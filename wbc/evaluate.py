@@ -291,6 +291,7 @@ def fix_command(
         duration=jnp.ones_like(info.ee_traj.duration),
         hold=jnp.full_like(info.ee_traj.hold, _NEVER),
         t=jnp.zeros_like(info.ee_traj.t),
+        world=jnp.zeros_like(info.ee_traj.world),  # the grid's goals ride with the trunk
     )
     frame = env.actor_frame(state.data, command, info.last_action)
     history = jnp.broadcast_to(frame, info.history.shape)

@@ -141,6 +141,13 @@ class CommandConfig:
     # sees its finger state closed as well as open: with 0 (`wbc-v4` and older) the fingers were
     # always open in training, and a closing grasp is an observation the policy never met.
     gripper_close_prob: float = 0.0
+    # World-fixed goals: with this probability an EE trajectory drawn while the twist is zero is
+    # fixed in the world where it was drawn (`EETrajectory.world`) instead of riding with the
+    # trunk, until the twist turns non-zero. The experts and a teleoperator hold grasp points in
+    # the world; `wbc-v4`, trained on frame-fixed goals only, drifts ~10 cm in 6 s at zero twist
+    # and misses world-held top-down targets by 8 cm median (docs/BENCHMARKS.md). 0 keeps the
+    # sampling of the checkpoints trained before this option.
+    world_goal_prob: float = 0.0
     ee_traj_seconds: tuple[float, float] = (1.0, 3.0)
     ee_hold_seconds: tuple[float, float] = (0.5, 2.0)
     ee_world_z: tuple[float, float] = (0.05, 1.25)  # targets from the floor to ~1.2 m shelves
@@ -158,7 +165,13 @@ class CommandConfig:
             lo, hi = getattr(self, name)
             if not 0 <= lo <= hi:
                 raise ValueError(f"CommandConfig.{name}={lo, hi} must satisfy 0 <= lo <= hi")
-        for name in ("zero_twist_prob", "top_down_prob", "gripper_close_prob", "creep_twist_prob"):
+        for name in (
+            "zero_twist_prob",
+            "top_down_prob",
+            "gripper_close_prob",
+            "creep_twist_prob",
+            "world_goal_prob",
+        ):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"CommandConfig.{name}={getattr(self, name)} not in [0, 1]")
 
@@ -273,7 +286,13 @@ def command_frame(
 
 @struct.dataclass
 class EETrajectory:
-    """A smooth EE goal: interpolate from start to goal over `duration`, then hold."""
+    """A smooth EE goal: interpolate from start to goal over `duration`, then hold.
+
+    Start and goal are in the command frame the trajectory was drawn in (`anchor_origin`,
+    `anchor_yaw`). A frame-fixed trajectory (`world` false) is commanded in whatever frame the
+    trunk is in now, so it moves with the base; a world-fixed one (`CommandConfig.world_goal_prob`)
+    stays where it was drawn in the world and is re-expressed in the current frame each step, as a
+    teleoperator holds a hand on an object while the robot under it sways."""
 
     start_pos: jax.Array  # (3,) command frame
     start_quat: jax.Array  # (4,)
@@ -282,12 +301,49 @@ class EETrajectory:
     duration: jax.Array  # () [s]
     hold: jax.Array  # () [s]
     t: jax.Array  # () time since start [s]
+    anchor_origin: jax.Array  # (3,) world origin of the frame it was drawn in
+    anchor_yaw: jax.Array  # () heading of that frame [rad]
+    world: jax.Array  # () bool: fixed in the world
 
     def current(self) -> tuple[jax.Array, jax.Array]:
+        """(pos, quat) along the path, in the frame it was drawn in."""
         a = jnp.clip(self.t / self.duration, 0.0, 1.0)
         a = a * a * (3 - 2 * a)  # smoothstep: zero velocity at both ends
         pos = self.start_pos + a * (self.goal_pos - self.start_pos)
         return pos, rot.slerp(self.start_quat, self.goal_quat, a)
+
+    def in_frame(self, origin: jax.Array, yaw: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """The command now, in the current command frame (`origin` (3,), heading `yaw`)."""
+        pos, quat = self.current()
+        wpos, wquat = _reframe(pos, quat, self.anchor_origin, self.anchor_yaw, origin, yaw)
+        return jnp.where(self.world, wpos, pos), jnp.where(self.world, wquat, quat)
+
+    def rebased(self, origin: jax.Array, yaw: jax.Array) -> EETrajectory:
+        """The same path re-expressed in the frame (`origin`, `yaw`), frame-fixed from now on.
+        Rigid maps commute with lerp and slerp, so the command does not jump."""
+
+        def move(pos, quat):
+            return _reframe(pos, quat, self.anchor_origin, self.anchor_yaw, origin, yaw)
+
+        start_pos, start_quat = move(self.start_pos, self.start_quat)
+        goal_pos, goal_quat = move(self.goal_pos, self.goal_quat)
+        return self.replace(
+            start_pos=start_pos,
+            start_quat=start_quat,
+            goal_pos=goal_pos,
+            goal_quat=goal_quat,
+            anchor_origin=origin,
+            anchor_yaw=yaw,
+            world=jnp.zeros_like(self.world),
+        )
+
+
+def _reframe(pos, quat, from_origin, from_yaw, to_origin, to_yaw) -> tuple[jax.Array, jax.Array]:
+    """A pose in the yaw-only frame (from_origin, from_yaw) -> the same world pose in (to_*)."""
+    to_rot = rot.yaw_mat(to_yaw)
+    world = from_origin + rot.yaw_mat(from_yaw) @ pos
+    turn = rot.rpy_to_quat(jnp.stack([jnp.zeros(()), jnp.zeros(()), from_yaw - to_yaw]))
+    return to_rot.T @ (world - to_origin), rot.quat_mul(turn, quat)
 
 
 @struct.dataclass
@@ -426,8 +482,10 @@ class WholeBodyEnv:
         data = mjx.forward(model, data)
         kin = self._kinematics(model, data)
         twist = self._sample_twist(k_cmd)
-        ee_traj = self._sample_ee_traj(k_ee, kin.ee_pos_frame, rot.mat_to_quat(kin.ee_rot_frame))
-        ee_pos, ee_quat = ee_traj.current()
+        ee_traj = self._sample_ee_traj(
+            k_ee, kin.ee_pos_frame, rot.mat_to_quat(kin.ee_rot_frame), kin, twist
+        )
+        ee_pos, ee_quat = ee_traj.in_frame(kin.frame_origin, kin.yaw)
         gripper = self._sample_gripper(k_ee)
         command = Command(base_twist=twist, ee_pos=ee_pos, ee_quat=ee_quat, gripper=gripper)
         info = WBCInfo(
@@ -891,11 +949,23 @@ class WholeBodyEnv:
         roll = jax.random.uniform(k_r, (), minval=-0.2, maxval=0.2)
         return rot.rpy_to_quat(jnp.array([roll, pitch, yaw]))
 
-    def _sample_ee_traj(self, key, start_pos, start_quat) -> EETrajectory:
+    def _sample_ee_traj(
+        self, key, start_pos, start_quat, kin: Kinematics, twist: jax.Array
+    ) -> EETrajectory:
+        """A new trajectory from (start_pos, start_quat) in the current command frame (`kin`),
+        world-fixed with `world_goal_prob` if `twist` is zero."""
         c = self.cfg.command
         k_goal, k_d, k_h = jax.random.split(key, 3)
         goal_pos, goal_quat = self.sample_ee_goal(k_goal)
+        world = jnp.zeros((), bool)
+        if c.world_goal_prob > 0:  # static: off, the env step compiles as before the option
+            # A key of its own (fold_in), so the other draws match the runs without it.
+            u = jax.random.uniform(jax.random.fold_in(key, 4))
+            world = (u < c.world_goal_prob) & jnp.all(twist == 0)
         return EETrajectory(
+            anchor_origin=kin.frame_origin,
+            anchor_yaw=kin.yaw,
+            world=world,
             start_pos=start_pos,
             start_quat=start_quat,
             goal_pos=goal_pos,
@@ -911,16 +981,22 @@ class WholeBodyEnv:
 
     def _advance_commands(self, info: WBCInfo, kin: Kinematics, k_twist, k_ee):
         cfg = self.cfg
-        traj = info.ee_traj.replace(t=info.ee_traj.t + cfg.ctrl_dt)
-        cur_pos, cur_quat = traj.current()
-        new_traj = self._sample_ee_traj(k_ee, cur_pos, cur_quat)
-        expired = traj.t >= traj.duration + traj.hold
-        traj = jax.tree_util.tree_map(lambda a, b: jnp.where(expired, a, b), new_traj, traj)
-        ee_pos, ee_quat = traj.current()
         twist_timer = info.twist_timer - cfg.ctrl_dt
         resample = twist_timer <= 0
         twist = jnp.where(resample, self._sample_twist(k_twist), info.command.base_twist)
         twist_timer = jnp.where(resample, cfg.command.twist_resample_seconds, twist_timer)
+        traj = info.ee_traj.replace(t=info.ee_traj.t + cfg.ctrl_dt)
+        if cfg.command.world_goal_prob > 0:  # static, as in `_sample_ee_traj`
+            # The base is told to walk: the world-fixed path rides with the trunk from here on.
+            release = traj.world & jnp.any(twist != 0)
+            traj = jax.tree_util.tree_map(
+                lambda a, b: jnp.where(release, a, b), traj.rebased(kin.frame_origin, kin.yaw), traj
+            )
+        cur_pos, cur_quat = traj.in_frame(kin.frame_origin, kin.yaw)
+        new_traj = self._sample_ee_traj(k_ee, cur_pos, cur_quat, kin, twist)
+        expired = traj.t >= traj.duration + traj.hold
+        traj = jax.tree_util.tree_map(lambda a, b: jnp.where(expired, a, b), new_traj, traj)
+        ee_pos, ee_quat = traj.in_frame(kin.frame_origin, kin.yaw)
         gripper = jnp.where(expired, self._sample_gripper(k_ee), info.command.gripper)
         command = info.command.replace(
             base_twist=twist, ee_pos=ee_pos, ee_quat=ee_quat, gripper=gripper

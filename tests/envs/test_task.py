@@ -7,10 +7,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from envs import math as rot
 from envs import randomize
 from wbc.command import CommandLimits
 from wbc.task import (
     CommandConfig,
+    EETrajectory,
     RandomizationConfig,
     RewardScales,
     TaskConfig,
@@ -267,6 +269,85 @@ def test_ee_still_charges_the_hand_speed_in_the_world_during_held_goals_only():
     assert gate.any() and (~gate).any()  # both cases occurred
     assert (term[live & gate] > 0).any() and not term[~gate].any()
     assert RewardScales().ee_still == 0.0  # off by default: earlier training runs unchanged
+
+
+def test_world_fixed_goals_stay_put_in_the_world_while_the_trunk_moves():
+    """world_goal_prob 0.5 with zero twists: a world-fixed goal, re-expressed in the moving command
+    frame every step, is one world pose through its hold; a frame-fixed one (the default) rides
+    with the trunk."""
+    n, steps = 8, 40
+    cfg = TaskConfig(
+        randomization=RandomizationConfig(enabled=False),
+        command=CommandConfig(
+            zero_twist_prob=1.0,
+            world_goal_prob=0.5,
+            ee_traj_seconds=(0.2, 0.2),
+            ee_hold_seconds=(5.0, 5.0),
+        ),
+    )
+    env = WholeBodyEnv(cfg)
+
+    @jax.jit
+    def rollout(key):
+        k0, k1 = jax.random.split(key)
+        state = jax.vmap(env.reset)(jax.random.split(k0, n))
+
+        def body(s, k):
+            a = jax.random.uniform(k, (n, env.action_size), minval=-1.0, maxval=1.0)
+            s = jax.vmap(env.step)(s, a)
+            kin = jax.vmap(lambda d: env._kinematics(env.mjx_model, d))(s.data)
+            cmd = s.info.command
+            world = kin.frame_origin + jnp.einsum("nij,nj->ni", kin.frame_rot, cmd.ee_pos)
+            world_rot = kin.frame_rot @ jax.vmap(rot.quat_to_mat)(cmd.ee_quat)
+            held = s.info.ee_traj.t >= s.info.ee_traj.duration
+            return s, (world, world_rot, kin.frame_origin, held, s.info.ee_traj.world, s.done)
+
+        return jax.lax.scan(body, state, jax.random.split(k1, steps))[1]
+
+    out = rollout(jax.random.PRNGKey(5))
+    world, world_rot, origin, held, flag, done = (np.asarray(x) for x in out)
+    late = slice(steps // 2, None)  # every goal is held by then (0.2 s ramp)
+    assert not done.any() and held[late].all()
+    fixed = flag[0]
+    assert (flag == fixed).all() and fixed.any() and (~fixed).any()
+    moved = np.linalg.norm(origin[-1] - origin[steps // 2], axis=-1)
+    assert moved.min() > 0.01  # random actions shuffle every trunk
+    w, r = world[late][:, fixed], world_rot[late][:, fixed]
+    np.testing.assert_allclose(w, np.broadcast_to(w[-1], w.shape), atol=1e-5)
+    np.testing.assert_allclose(r, np.broadcast_to(r[-1], r.shape), atol=1e-5)
+    drift = np.linalg.norm(world[-1] - world[steps // 2], axis=-1)
+    assert drift[~fixed].min() > 0.005  # the frame-fixed goals moved with their trunks
+
+
+def test_a_world_fixed_goal_rebased_on_a_walk_command_does_not_jump():
+    """`EETrajectory.rebased`: the same command in the frame it is rebased on, frame-fixed after."""
+    q = rot.rpy_to_quat(jnp.array([0.1, 1.2, -0.4]))
+    traj = EETrajectory(
+        start_pos=jnp.array([0.4, 0.1, -0.2]),
+        start_quat=q,
+        goal_pos=jnp.array([0.6, -0.2, -0.4]),
+        goal_quat=rot.rpy_to_quat(jnp.array([0.0, 1.5, 0.3])),
+        duration=jnp.asarray(1.0),
+        hold=jnp.asarray(1.0),
+        t=jnp.asarray(0.4),
+        anchor_origin=jnp.array([1.0, 2.0, 0.55]),
+        anchor_yaw=jnp.asarray(0.7),
+        world=jnp.asarray(True),
+    )
+    origin, yaw = jnp.array([1.1, 1.9, 0.55]), jnp.asarray(0.5)
+    before = traj.in_frame(origin, yaw)
+    moved = traj.rebased(origin, yaw)
+    assert not bool(moved.world)
+    for a, b in zip(before, moved.in_frame(origin, yaw), strict=True):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=1e-6)
+    # Later (and anywhere) the rebased path is its own frame-fixed interpolation.
+    later = moved.replace(t=jnp.asarray(0.9))
+    for a, b in zip(later.in_frame(jnp.zeros(3), jnp.asarray(2.0)), later.current(), strict=True):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=1e-6)
+    # The path it was on, seen in the world, is the same one after the rebase.
+    world = traj.replace(t=jnp.asarray(0.9)).in_frame(origin, yaw)
+    for a, b in zip(world, later.current(), strict=True):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=1e-5)
 
 
 def test_unknown_reward_term_is_a_type_error():
