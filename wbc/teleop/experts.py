@@ -131,6 +131,12 @@ class ExpertConfig:
         times the EE error per second (integral action), so a controller's steady offset is
         corrected the way a person corrects what they see. 0 commands the target as is.
       servo_max: [m] bound on that correction.
+      servo_contact_leak: [1/s] while the hand touches a fixed surface (a table, the floor, a
+        shelf board: geoms welded to the world), the correction stops pushing it down: its
+        downward part decays at this rate instead of integrating, as a person stops pressing
+        when the gripper meets the table. Without it, the correction built against a policy's
+        free-space height bias presses the hand into the table (90-270 N in a logged `wbc-v4`
+        grasp) and shoves the trunk back while the jaws close. 0: off.
       hold_world: a phase without a target (closing the jaws, letting go) keeps the hand at the
         last world target, re-expressed in the command frame each step, as a person keeps a hand
         still on an object while the robot under it moves. False keeps the last command, fixed
@@ -148,6 +154,7 @@ class ExpertConfig:
     base_hold: BaseHold = dataclasses.field(default_factory=BaseHold)
     servo_gain: float = 0.0
     servo_max: float = 0.08
+    servo_contact_leak: float = 0.0
     hold_world: bool = False
 
 
@@ -167,6 +174,7 @@ def expert_config_for(controller: object) -> ExpertConfig:
         command=getattr(controller, "command_cfg", None) or CommandConfig(),
         base_hold=BaseHold(enabled=moves_base),
         servo_gain=1.0 if moves_base else 0.0,
+        servo_contact_leak=5.0 if moves_base else 0.0,
         hold_world=moves_base,
     )
 
@@ -192,6 +200,23 @@ def world_to_command(
     """
     origin, frame_rot = command_frame(data, model.body(robot.TRUNK_BODY).id, cfg)
     return frame_rot.T @ (np.asarray(pos) - origin), mat_to_quat(frame_rot.T @ rot)
+
+
+def _hand_and_fixed_geoms(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+    """(ngeom,) masks: the hand's geoms (the arm's last link and everything under it) and the
+    geoms welded to the world (floor, tables, walls, shelf boards; not objects or doors)."""
+    hand_root = robot.RobotIndex.from_model(model).link06_body
+    under = np.zeros(model.nbody, bool)
+    for b in range(model.nbody):  # parents come before children in a compiled model
+        under[b] = b == hand_root or (b > 0 and under[model.body_parentid[b]])
+    return under[model.geom_bodyid], model.body_weldid[model.geom_bodyid] == 0
+
+
+def hand_on_fixed_surface(model: mujoco.MjModel, data: mujoco.MjData) -> bool:
+    """Whether the hand touches a geom welded to the world."""
+    hand, fixed = _hand_and_fixed_geoms(model)
+    g1, g2 = data.contact.geom1[: data.ncon], data.contact.geom2[: data.ncon]
+    return bool(np.any((hand[g1] & fixed[g2]) | (hand[g2] & fixed[g1])))
 
 
 def ee_pose(model, data) -> tuple[np.ndarray, np.ndarray]:
@@ -286,6 +311,9 @@ class ScriptedExpert:
                 if self.cfg.servo_gain > 0:
                     err = np.asarray(pos) - ee
                     servo = self._servo + self.cfg.servo_gain * dt * err
+                    leak = self.cfg.servo_contact_leak
+                    if leak > 0 and self._servo[2] < 0 and hand_on_fixed_surface(model, data):
+                        servo[2] = self._servo[2] * np.exp(-leak * dt)  # ease off, not deeper
                     n = float(np.linalg.norm(servo))
                     self._servo = servo * min(1.0, self.cfg.servo_max / n) if n > 0 else servo
                 cpos, cquat = world_to_command(

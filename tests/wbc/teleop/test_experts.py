@@ -7,11 +7,13 @@ import pytest
 
 from envs import robot
 from envs.scenes import make_scene
+from envs.scenes.base import place_in_gripper
 from wbc.controller import DecoupledController
 from wbc.teleop.experts import (
     BaseHold,
     ExpertConfig,
     expert_config_for,
+    hand_on_fixed_surface,
     make_expert,
     world_to_command,
 )
@@ -111,6 +113,61 @@ def test_target_less_phase_holds_the_last_world_target(hold_world):
         assert np.linalg.norm(after - before) > 0.05
     else:
         np.testing.assert_allclose(after, before, atol=1e-9)
+
+
+def _table_under_the_hand(model, data) -> None:
+    """Lower the whole robot until its gripper is 1 cm into the table top (a world geom; moving
+    the geom instead would leave MuJoCo's precomputed world-body bounds stale)."""
+    top = model.geom("table_top").id
+    surface = data.geom_xpos[top][2] + model.geom_size[top][2]
+    lowest = min(
+        data.geom_xpos[g][2] for g in (model.geom("finger_left").id, model.geom("finger_right").id)
+    )
+    data.qpos[robot.RobotIndex.from_model(model).root_qpos + 2] -= lowest - surface + 0.01
+    mujoco.mj_forward(model, data)
+
+
+def test_hand_contact_counts_fixed_surfaces_not_objects():
+    scene = make_scene("tabletop_grasp")
+    variant = scene.sample(0, "id")
+    model, data = scene.build(variant)
+    scene.reset(model, data, variant)
+    mujoco.mj_forward(model, data)
+    assert not hand_on_fixed_surface(model, data)  # the start: the hand up in the air
+    place_in_gripper(model, data, variant.target)
+    assert data.ncon > 0 and not hand_on_fixed_surface(model, data)  # an object in the jaws
+    _table_under_the_hand(model, data)
+    assert hand_on_fixed_surface(model, data)
+
+
+@pytest.mark.parametrize("on_table", [False, True])
+def test_servo_eases_off_instead_of_pressing_into_a_table(on_table):
+    """`servo_contact_leak`: a downward correction decays while the hand touches the table,
+    whatever the error; in the air it keeps integrating the error."""
+    scene = make_scene("tabletop_grasp")
+    variant = scene.sample(0, "id")
+    model, data = scene.build(variant)
+    scene.reset(model, data, variant)
+    mujoco.mj_forward(model, data)
+    cfg = ExpertConfig(servo_gain=1.0, servo_contact_leak=5.0)
+    expert = make_expert(scene, variant, cfg, seed=0)
+    expert.reset(model, data)
+    expert._i = [p.name for p in expert.phases].index("down")
+    expert._enter(0.0)
+    if on_table:
+        _table_under_the_hand(model, data)
+    expert._servo = np.array([0.0, 0.0, -0.05])
+    ee = data.site_xpos[model.site(robot.EE_SITE).id].copy()
+    target = expert.phases[expert._i].target(model, data)[0]
+    if not on_table:  # the grasp point is well below the hand: the error points down
+        assert target[2] < ee[2] - 0.05
+    expert.command(0.02, model, data)  # one control step; within servo_max either way
+    xy = 0.02 * (target[:2] - ee[:2])  # x, y integrate in both cases
+    np.testing.assert_allclose(expert._servo[:2], xy, atol=1e-9)
+    if on_table:
+        np.testing.assert_allclose(expert._servo[2], -0.05 * np.exp(-0.1), atol=1e-9)
+    else:
+        np.testing.assert_allclose(expert._servo[2], -0.05 + 0.02 * (target[2] - ee[2]), atol=1e-9)
 
 
 def test_events_log_a_timeout_and_a_failed_check_then_the_retry():
