@@ -168,7 +168,9 @@ def expert_config_for(controller: object) -> ExpertConfig:
     `hold_world` is on for the learned WBC because an operator keeps the hand on the object
     while the robot under it moves. With `wbc-v4` it changes the success rates by no more than
     the seed noise: tabletop, ground, trash and door 32 against 25 of 120 I.D. episodes, 24
-    against 25 O.O.D. (docs/BENCHMARKS.md, "World-fixed holds")."""
+    against 25 O.O.D. (docs/BENCHMARKS.md, "World-fixed holds"). `servo_contact_leak` is on
+    for it too: the servo stops pressing the hand into the table (docs/BENCHMARKS.md,
+    "contact-aware servoing"; the rates move within the seed noise)."""
     moves_base = bool(getattr(controller, "moves_base", False))
     return ExpertConfig(
         command=getattr(controller, "command_cfg", None) or CommandConfig(),
