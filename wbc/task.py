@@ -958,7 +958,7 @@ class WholeBodyEnv:
         k_goal, k_d, k_h = jax.random.split(key, 3)
         goal_pos, goal_quat = self.sample_ee_goal(k_goal)
         world = jnp.zeros((), bool)
-        if c.world_goal_prob > 0:  # static: off, the env step compiles as before the option
+        if c.world_goal_prob > 0:  # static: off, no draw and no release step are traced
             # A key of its own (fold_in), so the other draws match the runs without it.
             u = jax.random.uniform(jax.random.fold_in(key, 4))
             world = (u < c.world_goal_prob) & jnp.all(twist == 0)
