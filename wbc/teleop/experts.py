@@ -204,8 +204,8 @@ def world_to_command(
     return frame_rot.T @ (np.asarray(pos) - origin), mat_to_quat(frame_rot.T @ rot)
 
 
-def _hand_and_fixed_geoms(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
-    """(ngeom,) masks: the hand's geoms (the arm's last link and everything under it) and the
+def hand_and_fixed_geoms(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+    """(ngeom,) masks, a property of the model only: the hand's geoms (the arm's last link and everything under it) and the
     geoms welded to the world (floor, tables, walls, shelf boards; not objects or doors)."""
     hand_root = robot.RobotIndex.from_model(model).link06_body
     under = np.zeros(model.nbody, bool)
@@ -214,9 +214,9 @@ def _hand_and_fixed_geoms(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray
     return under[model.geom_bodyid], model.body_weldid[model.geom_bodyid] == 0
 
 
-def hand_on_fixed_surface(model: mujoco.MjModel, data: mujoco.MjData) -> bool:
-    """Whether the hand touches a geom welded to the world."""
-    hand, fixed = _hand_and_fixed_geoms(model)
+def hand_on_fixed_surface(data: mujoco.MjData, masks: tuple[np.ndarray, np.ndarray]) -> bool:
+    """Whether the hand touches a geom welded to the world (`masks`: `hand_and_fixed_geoms`)."""
+    hand, fixed = masks
     g1, g2 = data.contact.geom1[: data.ncon], data.contact.geom2[: data.ncon]
     return bool(np.any((hand[g1] & fixed[g2]) | (hand[g2] & fixed[g1])))
 
@@ -280,6 +280,7 @@ class ScriptedExpert:
         self._anchor = self.base_goal(*base_pose(model, data))
         self._servo, self._t_last = np.zeros(3), 0.0
         self._held: tuple[np.ndarray, np.ndarray] | None = None  # last world target
+        self._surfaces = hand_and_fixed_geoms(model)  # once per model, not per control step
         self._i, self._t0 = 0, 0.0
         self.events = []
         self._enter(0.0)
@@ -314,7 +315,11 @@ class ScriptedExpert:
                     err = np.asarray(pos) - ee
                     servo = self._servo + self.cfg.servo_gain * dt * err
                     leak = self.cfg.servo_contact_leak
-                    if leak > 0 and self._servo[2] < 0 and hand_on_fixed_surface(model, data):
+                    if (
+                        leak > 0
+                        and self._servo[2] < 0
+                        and hand_on_fixed_surface(data, self._surfaces)
+                    ):
                         servo[2] = self._servo[2] * np.exp(-leak * dt)  # ease off, not deeper
                     n = float(np.linalg.norm(servo))
                     self._servo = servo * min(1.0, self.cfg.servo_max / n) if n > 0 else servo

@@ -13,6 +13,7 @@ from wbc.teleop.experts import (
     BaseHold,
     ExpertConfig,
     expert_config_for,
+    hand_and_fixed_geoms,
     hand_on_fixed_surface,
     make_expert,
     world_to_command,
@@ -133,11 +134,12 @@ def test_hand_contact_counts_fixed_surfaces_not_objects():
     model, data = scene.build(variant)
     scene.reset(model, data, variant)
     mujoco.mj_forward(model, data)
-    assert not hand_on_fixed_surface(model, data)  # the start: the hand up in the air
+    masks = hand_and_fixed_geoms(model)
+    assert not hand_on_fixed_surface(data, masks)  # the start: the hand up in the air
     place_in_gripper(model, data, variant.target)
-    assert data.ncon > 0 and not hand_on_fixed_surface(model, data)  # an object in the jaws
+    assert data.ncon > 0 and not hand_on_fixed_surface(data, masks)  # an object in the jaws
     _table_under_the_hand(model, data)
-    assert hand_on_fixed_surface(model, data)
+    assert hand_on_fixed_surface(data, masks)
 
 
 @pytest.mark.parametrize("on_table", [False, True])
