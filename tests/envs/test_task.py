@@ -234,6 +234,25 @@ def test_creep_twists_are_slow_and_default_sampling_is_unchanged(env):
     )
 
 
+def _random_action_rollout(env, key, *, n: int, steps: int, scale: float, record):
+    """`n` envs from reset, `steps` vmapped steps of uniform actions in [-scale, scale];
+    `record(state_before, state_after)` per step, stacked (steps, n, ...) as numpy arrays."""
+
+    @jax.jit
+    def rollout(key):
+        k0, k1 = jax.random.split(key)
+        state = jax.vmap(env.reset)(jax.random.split(k0, n))
+
+        def body(s, k):
+            a = jax.random.uniform(k, (n, env.action_size), minval=-scale, maxval=scale)
+            s2 = jax.vmap(env.step)(s, a)
+            return s2, record(s, s2)
+
+        return jax.lax.scan(body, state, jax.random.split(k1, steps))[1]
+
+    return tuple(np.asarray(x) for x in rollout(key))
+
+
 def test_ee_still_charges_the_hand_speed_in_the_world_during_held_goals_only():
     """The term is |EE displacement / ctrl_dt|^2 over the step, gated on a held goal (its
     trajectory done) and a zero twist; here half the twists are zero and goals hold 1-2 s."""
@@ -245,24 +264,16 @@ def test_ee_still_charges_the_hand_speed_in_the_world_during_held_goals_only():
     )
     env = WholeBodyEnv(cfg)
     site = env.idx.ee_site
-    n, steps = 4, 120
 
-    @jax.jit
-    def rollout(key):
-        k0, k1 = jax.random.split(key)
-        state = jax.vmap(env.reset)(jax.random.split(k0, n))
+    def record(s, s2):
+        held = s.info.ee_traj.t >= s.info.ee_traj.duration
+        still = jnp.linalg.norm(s.info.command.base_twist, axis=-1) <= 0.1
+        moved = s2.data.site_xpos[:, site] - s.data.site_xpos[:, site]
+        return s2.metrics["reward/ee_still"], held & still, moved, s2.done
 
-        def body(s, k):
-            a = jax.random.uniform(k, (n, env.action_size), minval=-0.3, maxval=0.3)
-            s2 = jax.vmap(env.step)(s, a)
-            held = s.info.ee_traj.t >= s.info.ee_traj.duration
-            still = jnp.linalg.norm(s.info.command.base_twist, axis=-1) <= 0.1
-            moved = s2.data.site_xpos[:, site] - s.data.site_xpos[:, site]
-            return s2, (s2.metrics["reward/ee_still"], held & still, moved, s2.done)
-
-        return jax.lax.scan(body, state, jax.random.split(k1, steps))
-
-    term, gate, moved, done = (np.asarray(x) for x in rollout(jax.random.PRNGKey(3))[1])
+    term, gate, moved, done = _random_action_rollout(
+        env, jax.random.PRNGKey(3), n=4, steps=120, scale=0.3, record=record
+    )
     live = done == 0  # a reset step compares against the new episode's pose
     expected = np.sum(np.square(moved / cfg.ctrl_dt), axis=-1) * gate
     np.testing.assert_allclose(term[live], expected[live], rtol=1e-4, atol=1e-6)
@@ -287,25 +298,17 @@ def test_world_fixed_goals_stay_put_in_the_world_while_the_trunk_moves():
     )
     env = WholeBodyEnv(cfg)
 
-    @jax.jit
-    def rollout(key):
-        k0, k1 = jax.random.split(key)
-        state = jax.vmap(env.reset)(jax.random.split(k0, n))
+    def record(_, s):
+        kin = jax.vmap(lambda d: env._kinematics(env.mjx_model, d))(s.data)
+        cmd = s.info.command
+        world = kin.frame_origin + jnp.einsum("nij,nj->ni", kin.frame_rot, cmd.ee_pos)
+        world_rot = kin.frame_rot @ jax.vmap(rot.quat_to_mat)(cmd.ee_quat)
+        held = s.info.ee_traj.t >= s.info.ee_traj.duration
+        return world, world_rot, kin.frame_origin, held, s.info.ee_traj.world, s.done
 
-        def body(s, k):
-            a = jax.random.uniform(k, (n, env.action_size), minval=-1.0, maxval=1.0)
-            s = jax.vmap(env.step)(s, a)
-            kin = jax.vmap(lambda d: env._kinematics(env.mjx_model, d))(s.data)
-            cmd = s.info.command
-            world = kin.frame_origin + jnp.einsum("nij,nj->ni", kin.frame_rot, cmd.ee_pos)
-            world_rot = kin.frame_rot @ jax.vmap(rot.quat_to_mat)(cmd.ee_quat)
-            held = s.info.ee_traj.t >= s.info.ee_traj.duration
-            return s, (world, world_rot, kin.frame_origin, held, s.info.ee_traj.world, s.done)
-
-        return jax.lax.scan(body, state, jax.random.split(k1, steps))[1]
-
-    out = rollout(jax.random.PRNGKey(5))
-    world, world_rot, origin, held, flag, done = (np.asarray(x) for x in out)
+    world, world_rot, origin, held, flag, done = _random_action_rollout(
+        env, jax.random.PRNGKey(5), n=n, steps=steps, scale=1.0, record=record
+    )
     late = slice(steps // 2, None)  # every goal is held by then (0.2 s ramp)
     assert not done.any() and held[late].all()
     fixed = flag[0]
