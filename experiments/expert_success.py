@@ -32,7 +32,7 @@ def success_rates(
     expert_cfg = expert_config_for(controller)  # commands in the controller's frame
     ok = retries = diverged = 0
     fails = []
-    timeouts, failed_checks, cut_in = Counter(), Counter(), Counter()
+    timeouts, failed_checks, pushed, cut_in = Counter(), Counter(), Counter(), Counter()
     t0 = time.perf_counter()
     for seed in range(episodes):
         variant = scene.sample(seed, split)
@@ -47,6 +47,8 @@ def success_rates(
                 timeouts[phase] += 1
             elif outcome == "check_failed":
                 failed_checks[phase] += 1
+            elif outcome == "pushed":
+                pushed[phase] += 1
         if not r.success:
             fails.append(seed)
             cut_in[expert.phase] += 1
@@ -61,10 +63,12 @@ def success_rates(
         "failed_seeds": fails,
         # Where attempts went wrong, summed over the episodes: phases that ended on their
         # timeout, not at their target; checks that failed (each one a retry, or the last
-        # attempt); and the phase each failed episode was in when it ended ("done": the script
-        # ran out, retries spent).
+        # attempt); approaches given up because the hand pushed the object (each one a retry);
+        # and the phase each failed episode was in when it ended ("done": the script ran out,
+        # retries spent).
         "phase_timeouts": dict(timeouts),
         "failed_checks": dict(failed_checks),
+        "pushed": dict(pushed),
         "failed_in_phase": dict(cut_in),
         "wall_s": round(time.perf_counter() - t0, 1),
     }

@@ -57,6 +57,10 @@ class Phase:
         (`ScriptedExpert.base_goal`; the joystick drives it there).
       ee_speed: [m/s] the operator's hand speed in this phase (None: `ExpertConfig.rate`), e.g.
         slow for the last centimetres to an object.
+      pushed_tol: [m] the phase gives up (logged "pushed", then a retry like a failed check) when
+        the expert's object (`ScriptedExpert.watched`) has moved this far horizontally since the
+        phase began: the hand is pushing it, and a person backs off and re-aims instead of
+        chasing it. None: never. With retries spent, the phase goes on.
     """
 
     name: str
@@ -68,6 +72,7 @@ class Phase:
     check: Callable[[Any, Any], bool] | None = None
     base_tol: float | None = None
     ee_speed: float | None = None
+    pushed_tol: float | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -137,6 +142,9 @@ class ExpertConfig:
         when the gripper meets the table. Without it, the correction built against a policy's
         free-space height bias presses the hand into the table (90-270 N in a logged `wbc-v4`
         grasp) and shoves the trunk back while the jaws close. 0: off.
+      pushed_tol: [m] a pick's approach (`above`, `down`) gives up and retries when the object
+        has moved this far horizontally since the phase began (`Phase.pushed_tol`). None: the
+        hand follows the object wherever it is pushed.
       hold_world: a phase without a target (closing the jaws, letting go) keeps the hand at the
         last world target, re-expressed in the command frame each step, as a person keeps a hand
         still on an object while the robot under it moves. False keeps the last command, fixed
@@ -155,6 +163,7 @@ class ExpertConfig:
     servo_gain: float = 0.0
     servo_max: float = 0.08
     servo_contact_leak: float = 0.0
+    pushed_tol: float | None = None
     hold_world: bool = False
 
 
@@ -231,7 +240,10 @@ class ScriptedExpert:
 
     `events` logs how each phase ended, and `phase` is the one running (or "done"), so a failed
     episode tells where it failed: a phase that timed out (the controller did not get the hand
-    there), a check that failed (the object not in the jaws), or a phase cut by the time limit."""
+    there), a check that failed (the object not in the jaws), an attempt given up because the hand
+    pushed the object away (`Phase.pushed_tol`), or a phase cut by the time limit."""
+
+    watched: str | None = None  # body whose displacement `Phase.pushed_tol` watches
 
     def __init__(
         self, scene: Scene, variant: SceneVariant, cfg: ExpertConfig | None = None, seed: int = 0
@@ -243,7 +255,7 @@ class ScriptedExpert:
         self.offset = self.rng.normal(0.0, self.cfg.offset_std, 3)
         self.phases = self.script()
         self.retries = 0
-        # (time [s], phase, "reached" | "timeout" | "check_failed") as phases end: where an
+        # (time [s], phase, "reached" | "timeout" | "check_failed" | "pushed"): where an
         # attempt went wrong (experiments/expert_success.py sums them per task).
         self.events: list[tuple[float, str, str]] = []
         self._i, self._t0, self._min = 0, 0.0, 0.0
@@ -288,6 +300,7 @@ class ScriptedExpert:
 
     def _enter(self, t: float) -> None:
         self._t0 = t
+        self._watched_xy: np.ndarray | None = None  # where `watched` was as the phase began
         if self._i < len(self.phases):
             ph = self.phases[self._i]
             rate = self.cfg.rate
@@ -336,18 +349,37 @@ class ScriptedExpert:
             if ph.base_tol is not None:
                 xy, _ = base_pose(model, data)
                 reached = reached and float(np.linalg.norm(xy - self._anchor[0])) < ph.base_tol
-            if elapsed >= self._min and (reached or elapsed > ph.timeout):
+            if self._pushed(ph, model, data):
+                self.events.append((t, ph.name, "pushed"))
+                self._retry(t)
+            elif elapsed >= self._min and (reached or elapsed > ph.timeout):
                 self.events.append((t, ph.name, "reached" if reached else "timeout"))
                 failed = ph.check is not None and not ph.check(model, data)
                 if failed:
                     self.events.append((t, ph.name, "check_failed"))
-                if failed and self.retries < self.cfg.max_retries:
-                    self.retries += 1
-                    self._i = self.restart_index()
-                else:
+                if not (failed and self._retry(t)):
                     self._i += 1
-                self._enter(t)
+                    self._enter(t)
         return self.source.command(t)
+
+    def _pushed(self, ph: Phase, model, data) -> bool:
+        """Whether `watched` moved more than `ph.pushed_tol` since the phase began (retries
+        left; with none left the attempt goes on)."""
+        if ph.pushed_tol is None or self.watched is None or self.retries >= self.cfg.max_retries:
+            return False
+        xy = data.xpos[model.body(self.watched).id][:2].copy()
+        if self._watched_xy is None:
+            self._watched_xy = xy
+        return float(np.linalg.norm(xy - self._watched_xy)) > ph.pushed_tol
+
+    def _retry(self, t: float) -> bool:
+        """Back to `restart_index` if retries are left; False when they are spent."""
+        if self.retries >= self.cfg.max_retries:
+            return False
+        self.retries += 1
+        self._i = self.restart_index()
+        self._enter(t)
+        return True
 
 
 # ------------------------------------------------------------------------------------------------
@@ -483,11 +515,13 @@ class PickExpert(ScriptedExpert):
         # (model, data) -> the grasp's hand rotation, for the phases after the pick (carrying).
         self.grasp_rot = lambda m, d: self._grasp_rot(o, grasp_dz(m, d))
 
+        self.watched, pushed = name, self.cfg.pushed_tol
         walk = [Phase("walk", None, gripper=0.0, tol=None, timeout=4.0, base_tol=0.06)]
         return [
             *(walk if self._standoff is not None else []),
-            Phase("above", pre, gripper=0.0, tol=0.02, timeout=4.0),
-            Phase("down", grasp, tol=0.012, timeout=3.0, min_time=0.3, ee_speed=self.final_speed),
+            Phase("above", pre, gripper=0.0, tol=0.02, timeout=4.0, pushed_tol=pushed),
+            Phase("down", grasp, tol=0.012, timeout=3.0, min_time=0.3, ee_speed=self.final_speed,
+                  pushed_tol=pushed),
             Phase("close", None, gripper=1.0, tol=None, timeout=0.6, min_time=0.6),
             Phase("lift", lift, tol=0.03, timeout=3.0, check=lambda m, d: held(m, d, name)),
         ]  # fmt: skip

@@ -7,7 +7,7 @@ import pytest
 
 from envs import robot
 from envs.scenes import make_scene
-from envs.scenes.base import place_in_gripper
+from envs.scenes.base import body_pos, place_in_gripper, set_free_pose
 from wbc.controller import DecoupledController
 from wbc.teleop.experts import (
     BaseHold,
@@ -263,3 +263,38 @@ def test_trash_carry_keeps_the_grasp_orientation():
     _, grasp_rot = phases["down"].target(model, data)
     _, carry_rot = phases["to_bin"].target(model, data)
     np.testing.assert_allclose(carry_rot, grasp_rot)  # no wrist turn with the item in the jaws
+
+
+@pytest.mark.parametrize("retries_left", [True, False])
+def test_an_approach_that_pushes_the_object_away_gives_up_and_retries(retries_left):
+    """The cube moved 3 cm under the descending hand (teleported here): with `pushed_tol` 2 cm
+    the `down` phase logs "pushed" and goes back to the approach, aimed at where the cube is
+    now; with no retries left it goes on. A 1 cm nudge does not count."""
+    scene = make_scene("tabletop_grasp")
+    variant = scene.sample(0, "id")
+    model, data = scene.build(variant)
+    scene.reset(model, data, variant)
+    mujoco.mj_forward(model, data)
+    expert = make_expert(scene, variant, ExpertConfig(pushed_tol=0.02), seed=0)
+    expert.reset(model, data)
+    names = [p.name for p in expert.phases]
+    expert._i = names.index("down")
+    expert._enter(0.0)
+    if not retries_left:
+        expert.retries = expert.cfg.max_retries
+    cube = variant.obj(variant.target).name
+    start = body_pos(model, data, cube)
+    expert.command(0.02, model, data)  # the phase's reference: where the cube is now
+    for dx, t in ((0.01, 0.04), (0.03, 0.06)):
+        set_free_pose(model, data, cube, start + [dx, 0, 0])
+        mujoco.mj_forward(model, data)
+        expert.command(t, model, data)
+        if dx < 0.02:
+            assert expert.phase == "down" and expert.events == []
+    if retries_left:
+        assert expert.events == [(0.06, "down", "pushed")]
+        assert expert.phase == names[expert.restart_index()] and expert.retries == 1
+        target, _ = expert.phases[expert._i].target(model, data)
+        np.testing.assert_allclose(target[:2], start[:2] + [0.03, 0] + expert.offset[:2], atol=1e-9)
+    else:
+        assert expert.events == [] and expert.phase == "down"
