@@ -54,6 +54,8 @@ class CollectConfig:
       record_hz: recording and camera rate (divides the 50 Hz control rate).
       controller: "decoupled", "wbc" or "module:Class".
       checkpoint: WBC checkpoint folder (controller "wbc").
+      arm_residual_gain: the WBC policy's arm residual on its IK arm prior, scaled
+        (`wbc.controller.WholeBodyPolicyController`; 1: as trained).
       only_success: do not write failed episodes.
       sheet_episodes: episodes shown in the contact sheet.
     """
@@ -67,6 +69,7 @@ class CollectConfig:
     record_hz: float = 25.0
     controller: str = "wbc"
     checkpoint: str = "checkpoints/wbc"
+    arm_residual_gain: float = 1.0
     only_success: bool = False
     sheet_episodes: int = 4
 
@@ -116,7 +119,7 @@ def collect(cfg: CollectConfig, progress: bool = True) -> dict:
     )
 
     scene = make_scene(cfg.task)
-    controller = make_controller(cfg.controller, cfg.checkpoint)
+    controller = make_controller(cfg.controller, cfg.checkpoint, cfg.arm_residual_gain)
     expert_cfg = expert_config_for(controller)  # commands in the controller's frame
     out = cfg.out_dir
     out.mkdir(parents=True, exist_ok=True)
@@ -198,13 +201,15 @@ def main(argv=None) -> dict:
     p.add_argument("--record-hz", type=float, default=d.record_hz)
     p.add_argument("--controller", default=d.controller)
     p.add_argument("--checkpoint", default=d.checkpoint)
+    p.add_argument("--arm-residual-gain", type=float, default=d.arm_residual_gain)
     p.add_argument("--only-success", action="store_true")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
     cfg = CollectConfig(
         task=a.task, episodes=a.episodes, split=a.split, seed=a.seed, out=a.out,
         image_size=a.image_size, record_hz=a.record_hz, controller=a.controller,
-        checkpoint=a.checkpoint, only_success=a.only_success,
+        checkpoint=a.checkpoint, arm_residual_gain=a.arm_residual_gain,
+        only_success=a.only_success,
     )  # fmt: skip
     summary = collect(cfg, progress=not a.no_progress)
     print(f"episodes {summary['episodes_written']}/{summary['episodes_run']}  "

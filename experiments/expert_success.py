@@ -25,10 +25,15 @@ from wbc.teleop.rollout import RolloutConfig, run_episode
 
 
 def success_rates(
-    task: str, split: str, episodes: int, controller_spec: str, checkpoint: str
+    task: str,
+    split: str,
+    episodes: int,
+    controller_spec: str,
+    checkpoint: str,
+    arm_residual_gain: float = 1.0,
 ) -> dict:
     scene = make_scene(task)
-    controller = make_controller(controller_spec, checkpoint)
+    controller = make_controller(controller_spec, checkpoint, arm_residual_gain)
     expert_cfg = expert_config_for(controller)  # commands in the controller's frame
     ok = retries = diverged = 0
     fails = []
@@ -56,6 +61,7 @@ def success_rates(
         "task": task,
         "split": split,
         "controller": controller_spec,
+        "arm_residual_gain": arm_residual_gain if controller_spec == "wbc" else None,
         "success": ok,
         "episodes": episodes,
         "retries": retries,
@@ -81,6 +87,12 @@ def main(argv: list[str] | None = None) -> list[dict]:
     p.add_argument("--episodes", type=int, default=10)
     p.add_argument("--controller", default="decoupled", help="decoupled | wbc | module:Class")
     p.add_argument("--checkpoint", default="checkpoints/wbc")
+    p.add_argument(
+        "--arm-residual-gain",
+        type=float,
+        default=1.0,
+        help="scale of the WBC policy's arm residual on its IK prior (1: as trained)",
+    )
     p.add_argument("--out", default=os.environ.get("OUT", "."))
     a = p.parse_args(argv)
     if a.episodes < 1:
@@ -88,7 +100,9 @@ def main(argv: list[str] | None = None) -> list[dict]:
     rows = []
     for task in a.tasks:
         for split in a.splits:
-            row = success_rates(task, split, a.episodes, a.controller, a.checkpoint)
+            row = success_rates(
+                task, split, a.episodes, a.controller, a.checkpoint, a.arm_residual_gain
+            )
             rows.append(row)
             print(json.dumps(row), flush=True)
     out = Path(a.out)

@@ -122,6 +122,12 @@ def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("checkpoint", help="a run folder or checkpoints/wbc")
     p.add_argument("--controller", default="wbc", help="wbc | decoupled | module:Class")
+    p.add_argument(
+        "--arm-residual-gain",
+        type=float,
+        default=1.0,
+        help="scale of the WBC policy's arm residual on its IK prior (1: as trained)",
+    )
     p.add_argument("--orientation", default="top_down", choices=REACH_ORIENTATIONS)
     p.add_argument("--ee-heights", type=_floats, default=(0.3, 0.45, 0.6))
     p.add_argument("--ee-distances", type=_floats, default=EvalConfig.ee_distances)
@@ -151,7 +157,7 @@ def main(argv: list[str] | None = None) -> dict:
         measure_seconds=a.measure_seconds,
         pushes=False,
     )
-    controller = make_controller(a.controller, a.checkpoint)
+    controller = make_controller(a.controller, a.checkpoint, a.arm_residual_gain)
     solver = robot.SolverSettings.fast() if a.solver == "fast" else robot.SolverSettings()
     model = robot.load_model(a.collisions, solver=solver)
     cmd_cfg = expert_config_for(controller).command  # the frame its commands are in
@@ -172,6 +178,7 @@ def main(argv: list[str] | None = None) -> dict:
     out = {
         "checkpoint": a.checkpoint,
         "controller": a.controller,
+        "arm_residual_gain": a.arm_residual_gain,
         "orientation": a.orientation,
         "collisions": a.collisions,
         "solver": a.solver,

@@ -119,9 +119,20 @@ class DecoupledController:
 
 
 class WholeBodyPolicyController:
-    """The trained whole-body policy as a controller (50 Hz; call once per control step)."""
+    """The trained whole-body policy as a controller (50 Hz; call once per control step).
 
-    def __init__(self, checkpoint_dir: str | Path):
+    Args:
+      checkpoint_dir: a `train_wbc.py` run folder or `checkpoints/wbc`.
+      arm_residual_gain: scales the policy's arm residual on top of the arm IK prior at deploy
+        (checkpoints with `arm_prior="ik"`): 1 runs the policy as trained; 0 leaves the arm to
+        the IK integrator alone while the policy still drives the legs, and so the trunk's
+        pitch and height for the arm, from the same observations. The policy sees its own
+        unscaled action as its last action, as in training. Through `wbc-v4` the residual is
+        what makes the hand sway: with 0 the scripted grasps succeed 3-5 times as often
+        (docs/BENCHMARKS.md, "The arm residual at deploy").
+    """
+
+    def __init__(self, checkpoint_dir: str | Path, arm_residual_gain: float = 1.0):
         from wbc.policy import load_wbc
         from wbc.task import WholeBodyEnv
 
@@ -131,6 +142,15 @@ class WholeBodyPolicyController:
             raise ValueError(
                 f"{checkpoint_dir}: checkpoint was trained in mode {task_cfg.mode!r}, not whole_body"
             )
+        if not np.isfinite(arm_residual_gain) or arm_residual_gain < 0:
+            raise ValueError(f"arm_residual_gain must be >= 0, got {arm_residual_gain}")
+        if task_cfg.arm_prior != "ik" and arm_residual_gain != 1.0:
+            raise ValueError(
+                f"{checkpoint_dir}: arm_residual_gain={arm_residual_gain} needs an IK arm prior; "
+                f"this policy's arm is arm_prior={task_cfg.arm_prior!r} (its action is the whole "
+                "arm target, not a residual)"
+            )
+        self.arm_residual_gain = float(arm_residual_gain)
         self.env = WholeBodyEnv(task_cfg)
         self.command_cfg = task_cfg.command  # the frame its commands are expressed in
         self.moves_base = True  # a whole-body policy walks on twist commands
@@ -173,8 +193,10 @@ class WholeBodyPolicyController:
         else:
             self._history = np.concatenate([self._history[1:], frame[None]])
         action = np.asarray(self.policy(jnp.asarray(self._history.reshape(-1))))
-        self._last_action = action
-        targets, arm_ik = self._targets(state, cmd, jnp.asarray(self._arm_ik), jnp.asarray(action))
+        self._last_action = action  # observed unscaled, as in training
+        applied = action.copy()
+        applied[12:] *= self.arm_residual_gain
+        targets, arm_ik = self._targets(state, cmd, jnp.asarray(self._arm_ik), jnp.asarray(applied))
         targets, self._arm_ik = np.asarray(targets), np.asarray(arm_ik)
         ctrl = mj_data.ctrl.copy()
         ctrl[r.idx.leg_ctrl] = targets[:12]
@@ -183,16 +205,19 @@ class WholeBodyPolicyController:
         return ctrl
 
 
-def make_controller(spec: str, checkpoint: str | Path = "checkpoints/wbc") -> LowLevelController:
-    """The low-level controller named by `spec`: "decoupled", "wbc" (the policy in `checkpoint`)
-    or "module:Class" (any class with the `LowLevelController` methods, built without arguments).
+def make_controller(
+    spec: str, checkpoint: str | Path = "checkpoints/wbc", arm_residual_gain: float = 1.0
+) -> LowLevelController:
+    """The low-level controller named by `spec`: "decoupled", "wbc" (the policy in `checkpoint`,
+    its arm residual scaled by `arm_residual_gain`, see `WholeBodyPolicyController`) or
+    "module:Class" (any class with the `LowLevelController` methods, built without arguments).
     """
     if spec == "decoupled":
         return DecoupledController()
     if spec == "wbc":
         if not Path(checkpoint).exists():
             raise FileNotFoundError(f"WBC checkpoint folder not found: {checkpoint}")
-        return WholeBodyPolicyController(checkpoint)
+        return WholeBodyPolicyController(checkpoint, arm_residual_gain=arm_residual_gain)
     if ":" not in spec:
         raise ValueError(f"controller must be 'decoupled', 'wbc' or 'module:Class', got {spec!r}")
     import importlib

@@ -128,3 +128,38 @@ def test_policy_controller_names_a_missing_checkpoint(tmp_path):
 
     with pytest.raises(FileNotFoundError, match="config.json"):
         WholeBodyPolicyController(tmp_path / "nope")
+
+
+def test_arm_residual_gain_scales_only_the_policys_arm_residual():
+    """Same state, same command: the legs and the policy's action (what it sees as its last
+    action) do not depend on the gain; the arm target is the IK integrator's plus the gain times
+    `arm_residual_scale` times the arm action, so gain 0 is the IK prior alone."""
+    from wbc.controller import WholeBodyPolicyController
+
+    model, data = _robot()
+    idx = robot.RobotIndex.from_model(model)
+    cmd, _ = _goal_command(model, data, gripper=0.0)
+    ctrls, ctls = [], []
+    for gain in (1.0, 0.0, 0.5):
+        ctl = WholeBodyPolicyController(SHIPPED_WBC, arm_residual_gain=gain)
+        ctl.reset(model, data)
+        ctrls.append(ctl(data, cmd))
+        ctls.append(ctl)
+    scale = ctls[0].env.cfg.arm_residual_scale
+    residual = scale * ctls[0]._last_action[12:]
+    assert np.abs(residual).max() > 1e-3, "the policy's arm residual is zero here: no test"
+    for ctl, ctrl in zip(ctls, ctrls, strict=True):
+        np.testing.assert_array_equal(ctl._last_action, ctls[0]._last_action)
+        np.testing.assert_array_equal(ctrl[idx.leg_ctrl], ctrls[0][idx.leg_ctrl])
+        np.testing.assert_allclose(ctl._arm_ik, ctls[0]._arm_ik)
+        lo, hi = model.jnt_range[[model.joint(n).id for n in robot.ARM_JOINTS]].T
+        expected = np.clip(ctl._arm_ik + ctl.arm_residual_gain * residual, lo, hi)
+        np.testing.assert_allclose(ctrl[idx.arm_ctrl], expected, atol=1e-6)
+
+
+@pytest.mark.parametrize("gain", [-0.5, float("nan")])
+def test_arm_residual_gain_rejects_a_bad_value(gain):
+    from wbc.controller import WholeBodyPolicyController
+
+    with pytest.raises(ValueError, match="arm_residual_gain"):
+        WholeBodyPolicyController(SHIPPED_WBC, arm_residual_gain=gain)
