@@ -71,6 +71,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="comma-separated world heights [m] of the reach targets (default: the grid's)",
     )
     p.add_argument("--modes", nargs="+", choices=MODES, default=None, help="default: all three")
+    p.add_argument(
+        "--arm-residual-gain",
+        type=float,
+        default=1.0,
+        help="scale of the whole_body policy's arm residual on its IK prior (1: as trained)",
+    )
     return p.parse_args(argv)
 
 
@@ -106,7 +112,12 @@ def main(argv: list[str] | None = None) -> int:
     }
     try:
         cfg = dataclasses.replace(cfg, **{k: v for k, v in overrides.items() if v is not None})
-        result = evaluate_run(args.run_dir, cfg, decoupled_run=args.decoupled_run)
+        result = evaluate_run(
+            args.run_dir,
+            cfg,
+            decoupled_run=args.decoupled_run,
+            arm_residual_gain=args.arm_residual_gain,
+        )
     except (FileNotFoundError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -605,8 +605,12 @@ def evaluate_run(
     cfg: EvalConfig = EvalConfig(),
     *,
     decoupled_run: str | Path | None = None,
+    arm_residual_gain: float = 1.0,
 ) -> EvalResult:
     """Evaluate a whole_body train_wbc run (and optionally a decoupled one) in `cfg.modes`.
+
+    `arm_residual_gain` scales the whole_body policy's arm residual on its IK prior, as
+    `wbc.controller.WholeBodyPolicyController` does at deploy (1: as trained).
 
     Raises:
       FileNotFoundError: a run directory or its checkpoint is missing.
@@ -623,6 +627,16 @@ def evaluate_run(
             f"{run_dir} was trained in mode {wb.task.mode!r}; pass a whole_body run as RUN_DIR "
             "(a decoupled run goes to --decoupled-run)"
         )
+    if arm_residual_gain != 1.0:
+        if not math.isfinite(arm_residual_gain) or arm_residual_gain < 0:
+            raise ValueError(f"arm_residual_gain must be >= 0, got {arm_residual_gain}")
+        if wb.task.arm_prior != "ik":
+            raise ValueError(
+                f"{run_dir}: arm_residual_gain needs an IK arm prior, not {wb.task.arm_prior!r}"
+            )
+    wb_task = dataclasses.replace(
+        wb.task, arm_residual_scale=wb.task.arm_residual_scale * arm_residual_gain
+    )
     dec = None
     if decoupled_run is not None:
         if not Path(decoupled_run).is_dir():
@@ -635,8 +649,10 @@ def evaluate_run(
     results = []
     for mode in cfg.modes:
         if mode == "whole_body":
-            task, policy = wb.task, wb.policy
+            task, policy = wb_task, wb.policy
             label = f"policy {run_dir.name} (iteration {wb.step})"
+            if arm_residual_gain != 1.0:
+                label += f", arm residual x{arm_residual_gain:g}"
         elif mode == "decoupled" and dec is not None:
             task, policy = dec.task, dec.policy
             label = f"legs: policy {dec.run_dir.name} (iteration {dec.step}); arm: DLS IK"
@@ -652,6 +668,7 @@ def evaluate_run(
         "device": str(jax.devices()[0].device_kind),
         "date": time.strftime("%Y-%m-%d %H:%M:%S"),
         "decoupled_run": str(decoupled_run) if decoupled_run is not None else None,
+        "arm_residual_gain": arm_residual_gain,
     }
     return EvalResult(
         config=cfg, modes=tuple(results), run_dir=str(run_dir), step=wb.step, meta=meta

@@ -8,6 +8,7 @@ import dataclasses
 import importlib
 import json
 import math
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -284,3 +285,10 @@ def test_grid_episodes_carry_no_hand_force():
         jnp.array(1e9),
     )
     np.testing.assert_array_equal(np.asarray(fixed.info.ee_force), 0.0)
+
+
+def test_cli_rejects_a_negative_arm_residual_gain(capsys):
+    """The shipped checkpoint folder is a run directory; a negative gain is named, not run."""
+    shipped = Path(__file__).resolve().parents[2] / "checkpoints" / "wbc"
+    assert _eval_script().main([str(shipped), "--arm-residual-gain", "-1"]) == 2
+    assert "arm_residual_gain must be >= 0" in capsys.readouterr().err
