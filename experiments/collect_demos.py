@@ -12,7 +12,10 @@ summary (episodes, expert success rate, frames, disk size; JSON as the last line
 `<out>/summary.json`) and writes `<out>/contact_sheet.png` (head | wrist frames of a few episodes).
 
 Controllers: `wbc` (the default: wbc.controller.WholeBodyPolicyController on `--checkpoint`, the
-shipped whole-body policy, as the paper collects), `decoupled` (wbc.controller.DecoupledController:
+shipped whole-body policy, as the paper collects; its legs, and so the trunk's height and pitch,
+come from the policy, and its arm from the policy's IK arm prior with the learned residual scaled
+by `--arm-residual-gain`, default `wbc.controller.DEMO_ARM_RESIDUAL_GAIN` = 0: the residual made
+`wbc-v4`'s hand sway), `decoupled` (wbc.controller.DecoupledController:
 arm by DLS IK, legs standing; the baseline, and fast), or `module:Class` for any other
 `LowLevelController` (`reset(model, data)`, `__call__(data, command) -> ctrl`). The expert's
 success rate depends on the controller: docs/BENCHMARKS.md has both, per task and split.
@@ -35,7 +38,7 @@ import numpy as np  # noqa: E402
 from envs.render import CameraConfig, CameraRenderer  # noqa: E402
 from envs.scenes import SCENES, make_scene  # noqa: E402
 from skills.data import EpisodeData, read_episode, write_episode  # noqa: E402
-from wbc.controller import make_controller  # noqa: E402
+from wbc.controller import DEMO_ARM_RESIDUAL_GAIN, make_controller  # noqa: E402
 from wbc.teleop.experts import expert_config_for, make_expert  # noqa: E402
 from wbc.teleop.rollout import RolloutConfig, run_episode  # noqa: E402
 
@@ -55,7 +58,8 @@ class CollectConfig:
       controller: "decoupled", "wbc" or "module:Class".
       checkpoint: WBC checkpoint folder (controller "wbc").
       arm_residual_gain: the WBC policy's arm residual on its IK arm prior, scaled
-        (`wbc.controller.WholeBodyPolicyController`; 1: as trained).
+        (`wbc.controller.WholeBodyPolicyController`; 1: as trained; default
+        `DEMO_ARM_RESIDUAL_GAIN`, the IK arm alone, under the policy's legs).
       only_success: do not write failed episodes.
       sheet_episodes: episodes shown in the contact sheet.
     """
@@ -69,7 +73,7 @@ class CollectConfig:
     record_hz: float = 25.0
     controller: str = "wbc"
     checkpoint: str = "checkpoints/wbc"
-    arm_residual_gain: float = 1.0
+    arm_residual_gain: float = DEMO_ARM_RESIDUAL_GAIN
     only_success: bool = False
     sheet_episodes: int = 4
 
@@ -170,6 +174,7 @@ def collect(cfg: CollectConfig, progress: bool = True) -> dict:
         "task": cfg.task,
         "split": cfg.split,
         "controller": cfg.controller,
+        "arm_residual_gain": cfg.arm_residual_gain if cfg.controller == "wbc" else None,
         "episodes_run": cfg.episodes,
         "episodes_written": len(written),
         "expert_success_rate": round(n_success / cfg.episodes, 3),

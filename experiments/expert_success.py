@@ -19,7 +19,7 @@ from collections import Counter
 from pathlib import Path
 
 from envs.scenes import SCENES, make_scene
-from wbc.controller import make_controller
+from wbc.controller import DEMO_ARM_RESIDUAL_GAIN, make_controller
 from wbc.teleop.experts import expert_config_for, make_expert
 from wbc.teleop.rollout import RolloutConfig, run_episode
 
@@ -30,7 +30,7 @@ def success_rates(
     episodes: int,
     controller_spec: str,
     checkpoint: str,
-    arm_residual_gain: float = 1.0,
+    arm_residual_gain: float = DEMO_ARM_RESIDUAL_GAIN,
 ) -> dict:
     scene = make_scene(task)
     controller = make_controller(controller_spec, checkpoint, arm_residual_gain)
@@ -90,8 +90,9 @@ def main(argv: list[str] | None = None) -> list[dict]:
     p.add_argument(
         "--arm-residual-gain",
         type=float,
-        default=1.0,
-        help="scale of the WBC policy's arm residual on its IK prior (1: as trained)",
+        default=DEMO_ARM_RESIDUAL_GAIN,
+        help="scale of the WBC policy's arm residual on its IK prior (1: as trained; "
+        "default: the demonstrations' setting, wbc.controller.DEMO_ARM_RESIDUAL_GAIN)",
     )
     p.add_argument("--out", default=os.environ.get("OUT", "."))
     a = p.parse_args(argv)

@@ -118,6 +118,14 @@ class DecoupledController:
         return ctrl
 
 
+# The scripted experts collect and are measured with this arm residual gain
+# (`collect_demos.py`, `expert_success.py`). Through `wbc-v4`, the shipped policy, the residual is
+# what makes the hand sway at table height and at the floor; with the IK arm prior alone the
+# grasps succeed several times as often, and the door no less (docs/BENCHMARKS.md, "The arm
+# residual at deploy"). A later policy with a steadier residual may want 1 (as trained).
+DEMO_ARM_RESIDUAL_GAIN = 0.0
+
+
 class WholeBodyPolicyController:
     """The trained whole-body policy as a controller (50 Hz; call once per control step).
 
