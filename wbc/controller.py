@@ -150,14 +150,10 @@ class WholeBodyPolicyController:
             raise ValueError(
                 f"{checkpoint_dir}: checkpoint was trained in mode {task_cfg.mode!r}, not whole_body"
             )
-        if not np.isfinite(arm_residual_gain) or arm_residual_gain < 0:
-            raise ValueError(f"arm_residual_gain must be >= 0, got {arm_residual_gain}")
-        if task_cfg.arm_prior != "ik" and arm_residual_gain != 1.0:
-            raise ValueError(
-                f"{checkpoint_dir}: arm_residual_gain={arm_residual_gain} needs an IK arm prior; "
-                f"this policy's arm is arm_prior={task_cfg.arm_prior!r} (its action is the whole "
-                "arm target, not a residual)"
-            )
+        try:
+            task_cfg = task_cfg.with_arm_residual_gain(arm_residual_gain)
+        except ValueError as e:
+            raise ValueError(f"{checkpoint_dir}: {e}") from None
         self.arm_residual_gain = float(arm_residual_gain)
         self.env = WholeBodyEnv(task_cfg)
         self.command_cfg = task_cfg.command  # the frame its commands are expressed in
@@ -201,10 +197,8 @@ class WholeBodyPolicyController:
         else:
             self._history = np.concatenate([self._history[1:], frame[None]])
         action = np.asarray(self.policy(jnp.asarray(self._history.reshape(-1))))
-        self._last_action = action  # observed unscaled, as in training
-        applied = action.copy()
-        applied[12:] *= self.arm_residual_gain
-        targets, arm_ik = self._targets(state, cmd, jnp.asarray(self._arm_ik), jnp.asarray(applied))
+        self._last_action = action
+        targets, arm_ik = self._targets(state, cmd, jnp.asarray(self._arm_ik), jnp.asarray(action))
         targets, self._arm_ik = np.asarray(targets), np.asarray(arm_ik)
         ctrl = mj_data.ctrl.copy()
         ctrl[r.idx.leg_ctrl] = targets[:12]

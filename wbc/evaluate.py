@@ -627,16 +627,10 @@ def evaluate_run(
             f"{run_dir} was trained in mode {wb.task.mode!r}; pass a whole_body run as RUN_DIR "
             "(a decoupled run goes to --decoupled-run)"
         )
-    if arm_residual_gain != 1.0:
-        if not math.isfinite(arm_residual_gain) or arm_residual_gain < 0:
-            raise ValueError(f"arm_residual_gain must be >= 0, got {arm_residual_gain}")
-        if wb.task.arm_prior != "ik":
-            raise ValueError(
-                f"{run_dir}: arm_residual_gain needs an IK arm prior, not {wb.task.arm_prior!r}"
-            )
-    wb_task = dataclasses.replace(
-        wb.task, arm_residual_scale=wb.task.arm_residual_scale * arm_residual_gain
-    )
+    try:
+        wb_task = wb.task.with_arm_residual_gain(arm_residual_gain)
+    except ValueError as e:
+        raise ValueError(f"{run_dir}: {e}") from None
     dec = None
     if decoupled_run is not None:
         if not Path(decoupled_run).is_dir():

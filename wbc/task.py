@@ -23,6 +23,7 @@ Modes:
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Literal
 
 import jax
@@ -251,6 +252,26 @@ class TaskConfig:
             raise ValueError(f"TaskConfig.obs_history={self.obs_history} must be >= 1")
         if self.episode_seconds < self.ctrl_dt:
             raise ValueError("TaskConfig.episode_seconds must cover at least one control step")
+
+    def with_arm_residual_gain(self, gain: float) -> TaskConfig:
+        """This config with the whole_body arm residual scaled by `gain` at deploy (1: as
+        trained; 0: the arm IK prior alone under the policy's legs). The policy's observations do
+        not depend on the scale, so a trained policy runs unchanged on the result.
+
+        Raises:
+          ValueError: `gain` is negative or not finite, or it is not 1 and the arm has no IK
+            prior (`arm_prior="none"`: the action is the whole arm target, not a residual).
+        """
+        if not math.isfinite(gain) or gain < 0:
+            raise ValueError(f"arm_residual_gain must be >= 0, got {gain}")
+        if gain == 1.0:
+            return self
+        if self.arm_prior != "ik":
+            raise ValueError(
+                f"arm_residual_gain={gain} needs an IK arm prior; this policy's arm is "
+                f"arm_prior={self.arm_prior!r} (its action is the whole arm target, not a residual)"
+            )
+        return dataclasses.replace(self, arm_residual_scale=self.arm_residual_scale * gain)
 
     @property
     def n_substeps(self) -> int:

@@ -422,3 +422,19 @@ def test_thigh_clearance_check_agrees_with_mujoco_self_contacts(env):
         }
         assert flagged == touching, (hip, flagged, touching)
         assert touching == (set() if hip < 0.45 else {"FR", "FL"})
+
+
+def test_arm_residual_gain_scales_the_residual_and_names_bad_values():
+    cfg = TaskConfig()
+    assert cfg.with_arm_residual_gain(1.0) is cfg
+    assert cfg.with_arm_residual_gain(0.5).arm_residual_scale == pytest.approx(
+        0.5 * cfg.arm_residual_scale
+    )
+    assert cfg.with_arm_residual_gain(0.0).arm_residual_scale == 0.0
+    for bad in (-0.1, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="arm_residual_gain must be >= 0"):
+            cfg.with_arm_residual_gain(bad)
+    pure_rl = dataclasses.replace(cfg, arm_prior="none")
+    assert pure_rl.with_arm_residual_gain(1.0) is pure_rl
+    with pytest.raises(ValueError, match="needs an IK arm prior"):
+        pure_rl.with_arm_residual_gain(0.0)
