@@ -136,8 +136,8 @@ class WholeBodyPolicyController:
         the IK integrator alone while the policy still drives the legs, and so the trunk's
         pitch and height for the arm, from the same observations. The policy sees its own
         unscaled action as its last action, as in training. Through `wbc-v4` the residual is
-        what makes the hand sway: with 0 the scripted grasps succeed 3-5 times as often
-        (docs/BENCHMARKS.md, "The arm residual at deploy").
+        what makes the hand sway: with 0 the scripted grasps succeed in 50 of 90 I.D. episodes
+        against 14 (docs/BENCHMARKS.md, "The arm residual at deploy").
     """
 
     def __init__(self, checkpoint_dir: str | Path, arm_residual_gain: float = 1.0):
