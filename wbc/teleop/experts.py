@@ -214,8 +214,9 @@ def world_to_command(
 
 
 def hand_and_fixed_geoms(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
-    """(ngeom,) masks, a property of the model only: the hand's geoms (the arm's last link and everything under it) and the
-    geoms welded to the world (floor, tables, walls, shelf boards; not objects or doors)."""
+    """(ngeom,) masks, a property of the model only: the hand's geoms (the arm's last link and
+    everything under it) and the geoms welded to the world (floor, tables, walls, shelf boards;
+    not objects or doors)."""
     hand_root = robot.RobotIndex.from_model(model).link06_body
     under = np.zeros(model.nbody, bool)
     for b in range(model.nbody):  # parents come before children in a compiled model
@@ -349,9 +350,8 @@ class ScriptedExpert:
             if ph.base_tol is not None:
                 xy, _ = base_pose(model, data)
                 reached = reached and float(np.linalg.norm(xy - self._anchor[0])) < ph.base_tol
-            if self._pushed(ph, model, data):
+            if self._pushed(ph, model, data) and self._retry(t):  # with retries spent, go on
                 self.events.append((t, ph.name, "pushed"))
-                self._retry(t)
             elif elapsed >= self._min and (reached or elapsed > ph.timeout):
                 self.events.append((t, ph.name, "reached" if reached else "timeout"))
                 failed = ph.check is not None and not ph.check(model, data)
@@ -363,11 +363,10 @@ class ScriptedExpert:
         return self.source.command(t)
 
     def _pushed(self, ph: Phase, model, data) -> bool:
-        """Whether `watched` moved more than `ph.pushed_tol` since the phase began (retries
-        left; with none left the attempt goes on)."""
-        if ph.pushed_tol is None or self.watched is None or self.retries >= self.cfg.max_retries:
+        """Whether `watched` moved more than `ph.pushed_tol` since the phase began."""
+        if ph.pushed_tol is None or self.watched is None:
             return False
-        xy = data.xpos[model.body(self.watched).id][:2].copy()
+        xy = body_pos(model, data, self.watched)[:2]
         if self._watched_xy is None:
             self._watched_xy = xy
         return float(np.linalg.norm(xy - self._watched_xy)) > ph.pushed_tol
