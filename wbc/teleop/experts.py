@@ -170,22 +170,28 @@ class ExpertConfig:
 def expert_config_for(controller: object) -> ExpertConfig:
     """Expert settings for `controller`: its command frame (`command_cfg`, e.g. a WBC
     checkpoint's `task.command`; the default frame for controllers that do not name one), and,
-    for controllers whose base moves (`moves_base`, the learned WBC), joystick base control,
-    visual servoing and world-fixed holds. The decoupled baseline stands still and integrates its
-    own IK error.
+    for controllers whose base moves (`moves_base`, the learned WBC), joystick base control and
+    world-fixed holds, plus visual servoing unless the controller's arm already integrates its
+    own EE error (`integrates_ee_error`: the decoupled IK arm, or the WBC with its arm residual
+    off).
 
     `hold_world` is on for the learned WBC because an operator keeps the hand on the object
     while the robot under it moves. With `wbc-v4` it changes the success rates by no more than
     the seed noise: tabletop, ground, trash and door 32 against 25 of 120 I.D. episodes, 24
-    against 25 O.O.D. (docs/BENCHMARKS.md, "World-fixed holds"). `servo_contact_leak` is on
-    for it too: the servo stops pressing the hand into the table (docs/BENCHMARKS.md,
-    "contact-aware servoing"; the rates move within the seed noise)."""
+    against 25 O.O.D. (docs/BENCHMARKS.md, "World-fixed holds"). The servo corrects the steady
+    hand offset that `wbc-v4`'s arm residual leaves; `servo_contact_leak` stops it pressing the
+    hand into the table (docs/BENCHMARKS.md, "contact-aware servoing"). On an arm that
+    integrates its error the offset is already gone (`hold_targets.py`: 1 mm median at shelf
+    heights), and a second integrator only winds up on the arm's lag and overshoots: it pushed
+    shelf items deeper into the shelf (docs/BENCHMARKS.md, "The operator's servo on an
+    integrating arm")."""
     moves_base = bool(getattr(controller, "moves_base", False))
+    servo = moves_base and not bool(getattr(controller, "integrates_ee_error", False))
     return ExpertConfig(
         command=getattr(controller, "command_cfg", None) or CommandConfig(),
         base_hold=BaseHold(enabled=moves_base),
-        servo_gain=1.0 if moves_base else 0.0,
-        servo_contact_leak=5.0 if moves_base else 0.0,
+        servo_gain=1.0 if servo else 0.0,
+        servo_contact_leak=5.0 if servo else 0.0,
         hold_world=moves_base,
     )
 
@@ -639,7 +645,18 @@ class DoorExpert(ScriptedExpert):
 
 
 class ShelfExpert(ScriptedExpert):
-    """Front grasp on the source level, pull out, move to the destination level, place, release."""
+    """Front grasp on the source level, pull out, move to the destination level, place, release.
+
+    The operator goes in slowly (`in_speed`), lifts the object well clear of the board before
+    pulling it out (`lift`), and carries it at `carry_speed`. Through `wbc-v4` (its IK arm alone)
+    at the expert's full rate the hand reached the object with centimetres of sideways error and
+    knocked it deeper into the shelf, and a 3 cm lift let the board's front edge strip the object
+    out of the jaws on the way out (docs/BENCHMARKS.md, "The shelf through the WBC").
+    """
+
+    in_speed = 0.08  # [m/s] the hand into the shelf, to the object
+    lift = 0.06  # [m] above the grasp point before pulling out
+    carry_speed = 0.15  # [m/s] out of the shelf, to the other level, onto it
 
     def script(self):
         v = self.variant
@@ -674,16 +691,19 @@ class ShelfExpert(ScriptedExpert):
             self._grasp = grasp_at(body_pos(m, d, name))
             return np.array([out_x, self._grasp[1], self._grasp[2]]), R
 
+        lift, carry = np.array([0.0, 0.0, self.lift]), self.carry_speed
         return [
             Phase("front", front, gripper=0.0, tol=0.02, timeout=4.0),
-            Phase("in", lambda m, d: (self._grasp, R), tol=0.012, timeout=3.0),
+            Phase("in", lambda m, d: (self._grasp, R), tol=0.012, timeout=5.0, ee_speed=self.in_speed),
             Phase("close", None, gripper=1.0, tol=None, timeout=0.6, min_time=0.6),
-            Phase("lift", lambda m, d: (self._grasp + [0, 0, 0.03], R), tol=0.015,
+            Phase("lift", lambda m, d: (self._grasp + lift, R), tol=0.015,
                   timeout=1.5, check=lambda m, d: held(m, d, name)),
-            Phase("out", lambda m, d: (np.array([out_x, self._grasp[1], self._grasp[2] + 0.03]), R), tol=0.02, timeout=3.0),
-            Phase("level", lambda m, d: (np.array([out_x, dst_y, dst_z + 0.01]), R), tol=0.02, timeout=4.0),
+            Phase("out", lambda m, d: (np.array([out_x, *self._grasp[1:]]) + lift, R), tol=0.02, timeout=5.0,
+                  ee_speed=carry),
+            Phase("level", lambda m, d: (np.array([out_x, dst_y, dst_z + 0.01]), R), tol=0.02, timeout=6.0,
+                  ee_speed=carry),
             Phase("place", lambda m, d: (np.array([place_x - max(x_extent - 0.035, 0.0), dst_y, dst_z]), R),
-                  tol=0.015, timeout=3.0),
+                  tol=0.015, timeout=5.0, ee_speed=carry),
             Phase("release", None, gripper=0.0, tol=None, timeout=0.6, min_time=0.6),
             Phase("back", lambda m, d: (np.array([out_x - 0.05, dst_y, dst_z + 0.02]), R), tol=0.03, timeout=2.5),
         ]  # fmt: skip

@@ -12,6 +12,7 @@ from wbc.controller import DecoupledController
 from wbc.teleop.experts import (
     BaseHold,
     ExpertConfig,
+    ShelfExpert,
     expert_config_for,
     hand_and_fixed_geoms,
     hand_on_fixed_surface,
@@ -46,13 +47,28 @@ class _Walker:
     moves_base = True
 
 
+class _IntegratingWalker:
+    moves_base = True
+    integrates_ee_error = True
+
+
 def test_expert_config_for_gives_base_control_only_to_controllers_that_walk():
     decoupled = expert_config_for(DecoupledController())
     assert not decoupled.base_hold.enabled and decoupled.servo_gain == 0.0
     walker = expert_config_for(_Walker())
     assert walker.base_hold.enabled and walker.servo_gain > 0.0
+    assert walker.servo_contact_leak > 0.0
     assert walker.hold_world and not decoupled.hold_world
     assert not ExpertConfig().base_hold.enabled  # the default keeps the base still
+
+
+def test_expert_config_for_leaves_the_servo_to_an_arm_that_integrates_its_error():
+    """A walking robot whose arm closes its own loop on the EE error (the WBC with its arm
+    residual off) gets base control and world holds, but no second integrator on top."""
+    cfg = expert_config_for(_IntegratingWalker())
+    assert cfg.base_hold.enabled and cfg.hold_world
+    assert cfg.servo_gain == 0.0 and cfg.servo_contact_leak == 0.0
+    assert DecoupledController.integrates_ee_error
 
 
 @pytest.mark.parametrize("task", ["ground_grasp", "trash_pickup"])
@@ -214,6 +230,27 @@ def test_shelf_retry_aims_at_where_the_object_is_now():
     after = go_in.target(model, data)[0]
     np.testing.assert_allclose(after - before, [0.0, 0.05, 0.0], atol=1e-9)
     np.testing.assert_allclose(aim[1:], after[1:])  # "front" lines up with the new grasp point
+
+
+def test_shelf_expert_goes_in_slowly_and_pulls_out_clear_of_the_board():
+    scene = make_scene("shelf_rearrange")
+    variant = scene.sample(3, "ood")
+    model, data = scene.build(variant)
+    scene.reset(model, data, variant)
+    expert = make_expert(scene, variant, ExpertConfig(), seed=3)
+    phase = {p.name: p for p in expert.phases}
+    grasp = phase["in"].target(model, data)[0]
+    # Slower than the operator's rate into the shelf and while carrying.
+    rate = expert.cfg.rate.ee_speed
+    assert phase["in"].ee_speed < 0.5 * rate
+    assert all(phase[n].ee_speed < rate for n in ("out", "level", "place"))
+    # The pull-out runs at the lifted height, the object's bottom well above the board.
+    o = variant.obj(variant.target)
+    for name in ("lift", "out"):
+        z = phase[name].target(model, data)[0][2]
+        np.testing.assert_allclose(z - grasp[2], ShelfExpert.lift)
+    assert grasp[2] + ShelfExpert.lift - o.half_height - variant.levels[variant.source] > 0.05
+    assert phase["out"].target(model, data)[0][0] < variant.front_x - 0.05  # out of the shelf
 
 
 def test_finger_drop_on_hand_made_rotations():
