@@ -78,10 +78,6 @@ def gripper_target(command: Command) -> float:
 class DecoupledController:
     """Arm by DLS IK on the EE site, legs holding the default stance (no learned policy)."""
 
-    # The arm target accumulates DLS steps on the measured EE error: integral action that
-    # already removes the servos' steady sag (see `WholeBodyPolicyController`).
-    integrates_ee_error = True
-
     def __init__(
         self, command_cfg: CommandConfig | None = None, damping: float = 0.05, gain: float = 0.3
     ):
@@ -162,11 +158,6 @@ class WholeBodyPolicyController:
         self.env = WholeBodyEnv(task_cfg)
         self.command_cfg = task_cfg.command  # the frame its commands are expressed in
         self.moves_base = True  # a whole-body policy walks on twist commands
-        # With the residual off, the arm is the IK integrator alone: it closes its own loop on
-        # the measured EE pose, so it holds a still target to ~1 mm (docs/BENCHMARKS.md, "The
-        # operator's servo on an integrating arm") and an operator's servo on top of it would be
-        # a second integrator that overshoots. The residual adds an offset the IK cannot see.
-        self.integrates_ee_error = task_cfg.arm_prior == "ik" and self.arm_residual_gain == 0.0
         self.policy = jax.jit(loaded.policy)
         self._robot_model = self.env.mj_model
         self._robot_data = mujoco.MjData(self._robot_model)

@@ -155,8 +155,6 @@ def test_arm_residual_gain_scales_only_the_policys_arm_residual():
         lo, hi = model.jnt_range[[model.joint(n).id for n in robot.ARM_JOINTS]].T
         expected = np.clip(ctl._arm_ik + ctl.arm_residual_gain * residual, lo, hi)
         np.testing.assert_allclose(ctrl[idx.arm_ctrl], expected, atol=1e-6)
-    # Only the IK arm alone closes its own loop on the EE error (the experts' servo is off).
-    assert [c.integrates_ee_error for c in ctls] == [False, True, False]
 
 
 @pytest.mark.parametrize("gain", [-0.5, float("nan")])

@@ -170,28 +170,22 @@ class ExpertConfig:
 def expert_config_for(controller: object) -> ExpertConfig:
     """Expert settings for `controller`: its command frame (`command_cfg`, e.g. a WBC
     checkpoint's `task.command`; the default frame for controllers that do not name one), and,
-    for controllers whose base moves (`moves_base`, the learned WBC), joystick base control and
-    world-fixed holds, plus visual servoing unless the controller's arm already integrates its
-    own EE error (`integrates_ee_error`: the decoupled IK arm, or the WBC with its arm residual
-    off).
+    for controllers whose base moves (`moves_base`, the learned WBC), joystick base control,
+    visual servoing and world-fixed holds. The decoupled baseline stands still and integrates its
+    own IK error.
 
     `hold_world` is on for the learned WBC because an operator keeps the hand on the object
     while the robot under it moves. With `wbc-v4` it changes the success rates by no more than
     the seed noise: tabletop, ground, trash and door 32 against 25 of 120 I.D. episodes, 24
-    against 25 O.O.D. (docs/BENCHMARKS.md, "World-fixed holds"). The servo corrects the steady
-    hand offset that `wbc-v4`'s arm residual leaves; `servo_contact_leak` stops it pressing the
-    hand into the table (docs/BENCHMARKS.md, "contact-aware servoing"). On an arm that
-    integrates its error the offset is already gone (`hold_targets.py`: 1 mm median at shelf
-    heights), and a second integrator only winds up on the arm's lag and overshoots: it pushed
-    shelf items deeper into the shelf (docs/BENCHMARKS.md, "The operator's servo on an
-    integrating arm")."""
+    against 25 O.O.D. (docs/BENCHMARKS.md, "World-fixed holds"). `servo_contact_leak` is on
+    for it too: the servo stops pressing the hand into the table (docs/BENCHMARKS.md,
+    "contact-aware servoing"; the rates move within the seed noise)."""
     moves_base = bool(getattr(controller, "moves_base", False))
-    servo = moves_base and not bool(getattr(controller, "integrates_ee_error", False))
     return ExpertConfig(
         command=getattr(controller, "command_cfg", None) or CommandConfig(),
         base_hold=BaseHold(enabled=moves_base),
-        servo_gain=1.0 if servo else 0.0,
-        servo_contact_leak=5.0 if servo else 0.0,
+        servo_gain=1.0 if moves_base else 0.0,
+        servo_contact_leak=5.0 if moves_base else 0.0,
         hold_world=moves_base,
     )
 
@@ -251,6 +245,12 @@ class ScriptedExpert:
     pushed the object away (`Phase.pushed_tol`), or a phase cut by the time limit."""
 
     watched: str | None = None  # body whose displacement `Phase.pushed_tol` watches
+    # Whether this operator servos the hand onto its targets (`ExpertConfig.servo_gain`). The
+    # servo corrects an offset the controller leaves, and through the learned WBC it also moves
+    # the command the legs answer to, so the trunk crouches for a floor target the arm alone
+    # cannot reach (ground and trash grasps at `--arm-residual-gain 0` fail without it:
+    # docs/BENCHMARKS.md, "The shelf through the WBC").
+    servo: bool = True
 
     def __init__(
         self, scene: Scene, variant: SceneVariant, cfg: ExpertConfig | None = None, seed: int = 0
@@ -331,7 +331,7 @@ class ScriptedExpert:
                 target = self._held
             if target is not None:
                 pos, rot = target
-                if self.cfg.servo_gain > 0:
+                if self.servo and self.cfg.servo_gain > 0:
                     err = np.asarray(pos) - ee
                     servo = self._servo + self.cfg.servo_gain * dt * err
                     leak = self.cfg.servo_contact_leak
@@ -654,6 +654,10 @@ class ShelfExpert(ScriptedExpert):
     out of the jaws on the way out (docs/BENCHMARKS.md, "The shelf through the WBC").
     """
 
+    # No servo: the integral built while the hand lags on its way in (and while the trunk
+    # sways) overshot the grasp point by centimetres and pushed the item deeper into the shelf;
+    # the arm reaches shelf heights without it (docs/BENCHMARKS.md, "The shelf through the WBC").
+    servo = False
     in_speed = 0.08  # [m/s] the hand into the shelf, to the object
     lift = 0.06  # [m] above the grasp point before pulling out
     carry_speed = 0.15  # [m/s] out of the shelf, to the other level, onto it

@@ -47,11 +47,6 @@ class _Walker:
     moves_base = True
 
 
-class _IntegratingWalker:
-    moves_base = True
-    integrates_ee_error = True
-
-
 def test_expert_config_for_gives_base_control_only_to_controllers_that_walk():
     decoupled = expert_config_for(DecoupledController())
     assert not decoupled.base_hold.enabled and decoupled.servo_gain == 0.0
@@ -60,15 +55,6 @@ def test_expert_config_for_gives_base_control_only_to_controllers_that_walk():
     assert walker.servo_contact_leak > 0.0
     assert walker.hold_world and not decoupled.hold_world
     assert not ExpertConfig().base_hold.enabled  # the default keeps the base still
-
-
-def test_expert_config_for_leaves_the_servo_to_an_arm_that_integrates_its_error():
-    """A walking robot whose arm closes its own loop on the EE error (the WBC with its arm
-    residual off) gets base control and world holds, but no second integrator on top."""
-    cfg = expert_config_for(_IntegratingWalker())
-    assert cfg.base_hold.enabled and cfg.hold_world
-    assert cfg.servo_gain == 0.0 and cfg.servo_contact_leak == 0.0
-    assert DecoupledController.integrates_ee_error
 
 
 @pytest.mark.parametrize("task", ["ground_grasp", "trash_pickup"])
@@ -230,6 +216,26 @@ def test_shelf_retry_aims_at_where_the_object_is_now():
     after = go_in.target(model, data)[0]
     np.testing.assert_allclose(after - before, [0.0, 0.05, 0.0], atol=1e-9)
     np.testing.assert_allclose(aim[1:], after[1:])  # "front" lines up with the new grasp point
+
+
+@pytest.mark.parametrize("task", ["shelf_rearrange", "tabletop_grasp"])
+def test_only_experts_that_servo_integrate_the_hand_error(task):
+    """The shelf operator sends the hand where the object is and lets the arm put it there; the
+    other experts integrate the EE error into their command (`ExpertConfig.servo_gain`)."""
+    scene = make_scene(task)
+    variant = scene.sample(0, "id")
+    model, data = scene.build(variant)
+    scene.reset(model, data, variant)
+    mujoco.mj_forward(model, data)
+    expert = make_expert(scene, variant, ExpertConfig(servo_gain=1.0), seed=0)
+    expert.reset(model, data)
+    for k in range(1, 4):  # the first phase's target is centimetres from the hand
+        expert.command(0.02 * k, model, data)
+    moved = float(np.linalg.norm(expert._servo))
+    if task == "shelf_rearrange":
+        assert not expert.servo and moved == 0.0
+    else:
+        assert expert.servo and moved > 1e-4
 
 
 def test_shelf_expert_goes_in_slowly_and_pulls_out_clear_of_the_board():
