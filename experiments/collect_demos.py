@@ -38,7 +38,7 @@ import numpy as np  # noqa: E402
 from envs.render import CameraConfig, CameraRenderer  # noqa: E402
 from envs.scenes import SCENES, make_scene  # noqa: E402
 from skills.data import EpisodeData, read_episode, write_episode  # noqa: E402
-from wbc.controller import DEMO_ARM_RESIDUAL_GAIN, make_controller  # noqa: E402
+from wbc.controller import demo_arm_residual_gain, make_controller  # noqa: E402
 from wbc.teleop.experts import expert_config_for, make_expert  # noqa: E402
 from wbc.teleop.rollout import RolloutConfig, run_episode  # noqa: E402
 
@@ -58,8 +58,9 @@ class CollectConfig:
       controller: "decoupled", "wbc" or "module:Class".
       checkpoint: WBC checkpoint folder (controller "wbc").
       arm_residual_gain: the WBC policy's arm residual on its IK arm prior, scaled
-        (`wbc.controller.WholeBodyPolicyController`; 1: as trained; default
-        `DEMO_ARM_RESIDUAL_GAIN`, the IK arm alone, under the policy's legs).
+        (`wbc.controller.WholeBodyPolicyController`; 1: as trained; None:
+        `DEMO_ARM_RESIDUAL_GAIN`, the IK arm alone, under the policy's legs). Controller "wbc"
+        only.
       only_success: do not write failed episodes.
       sheet_episodes: episodes shown in the contact sheet.
     """
@@ -73,7 +74,7 @@ class CollectConfig:
     record_hz: float = 25.0
     controller: str = "wbc"
     checkpoint: str = "checkpoints/wbc"
-    arm_residual_gain: float = DEMO_ARM_RESIDUAL_GAIN
+    arm_residual_gain: float | None = None
     only_success: bool = False
     sheet_episodes: int = 4
 
@@ -123,7 +124,8 @@ def collect(cfg: CollectConfig, progress: bool = True) -> dict:
     )
 
     scene = make_scene(cfg.task)
-    controller = make_controller(cfg.controller, cfg.checkpoint, cfg.arm_residual_gain)
+    gain = demo_arm_residual_gain(cfg.controller, cfg.arm_residual_gain)
+    controller = make_controller(cfg.controller, cfg.checkpoint, gain)
     expert_cfg = expert_config_for(controller)  # commands in the controller's frame
     out = cfg.out_dir
     out.mkdir(parents=True, exist_ok=True)
@@ -174,7 +176,7 @@ def collect(cfg: CollectConfig, progress: bool = True) -> dict:
         "task": cfg.task,
         "split": cfg.split,
         "controller": cfg.controller,
-        "arm_residual_gain": cfg.arm_residual_gain if cfg.controller == "wbc" else None,
+        "arm_residual_gain": gain,
         "episodes_run": cfg.episodes,
         "episodes_written": len(written),
         "expert_success_rate": round(n_success / cfg.episodes, 3),
@@ -206,10 +208,18 @@ def main(argv=None) -> dict:
     p.add_argument("--record-hz", type=float, default=d.record_hz)
     p.add_argument("--controller", default=d.controller)
     p.add_argument("--checkpoint", default=d.checkpoint)
-    p.add_argument("--arm-residual-gain", type=float, default=d.arm_residual_gain)
+    p.add_argument(
+        "--arm-residual-gain",
+        type=float,
+        default=d.arm_residual_gain,
+        help="the WBC policy's arm residual on its IK prior, scaled (1: as trained; default "
+        "wbc.controller.DEMO_ARM_RESIDUAL_GAIN); --controller wbc only",
+    )
     p.add_argument("--only-success", action="store_true")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
+    if a.arm_residual_gain is not None and a.controller != "wbc":
+        p.error(f"--arm-residual-gain applies to --controller wbc only, not {a.controller!r}")
     cfg = CollectConfig(
         task=a.task, episodes=a.episodes, split=a.split, seed=a.seed, out=a.out,
         image_size=a.image_size, record_hz=a.record_hz, controller=a.controller,

@@ -19,7 +19,7 @@ from collections import Counter
 from pathlib import Path
 
 from envs.scenes import SCENES, make_scene
-from wbc.controller import DEMO_ARM_RESIDUAL_GAIN, make_controller
+from wbc.controller import demo_arm_residual_gain, make_controller
 from wbc.teleop.experts import expert_config_for, make_expert
 from wbc.teleop.rollout import RolloutConfig, run_episode
 
@@ -30,10 +30,11 @@ def success_rates(
     episodes: int,
     controller_spec: str,
     checkpoint: str,
-    arm_residual_gain: float = DEMO_ARM_RESIDUAL_GAIN,
+    arm_residual_gain: float | None = None,
 ) -> dict:
     scene = make_scene(task)
-    controller = make_controller(controller_spec, checkpoint, arm_residual_gain)
+    gain = demo_arm_residual_gain(controller_spec, arm_residual_gain)
+    controller = make_controller(controller_spec, checkpoint, gain)
     expert_cfg = expert_config_for(controller)  # commands in the controller's frame
     ok = retries = diverged = 0
     fails = []
@@ -61,7 +62,7 @@ def success_rates(
         "task": task,
         "split": split,
         "controller": controller_spec,
-        "arm_residual_gain": arm_residual_gain if controller_spec == "wbc" else None,
+        "arm_residual_gain": gain,
         "success": ok,
         "episodes": episodes,
         "retries": retries,
@@ -90,12 +91,15 @@ def main(argv: list[str] | None = None) -> list[dict]:
     p.add_argument(
         "--arm-residual-gain",
         type=float,
-        default=DEMO_ARM_RESIDUAL_GAIN,
-        help="scale of the WBC policy's arm residual on its IK prior (1: as trained; "
-        "default: the demonstrations' setting, wbc.controller.DEMO_ARM_RESIDUAL_GAIN)",
+        default=None,
+        help="scale of the WBC policy's arm residual on its IK prior (1: as trained; default: "
+        "the demonstrations' setting, wbc.controller.DEMO_ARM_RESIDUAL_GAIN); --controller wbc "
+        "only",
     )
     p.add_argument("--out", default=os.environ.get("OUT", "."))
     a = p.parse_args(argv)
+    if a.arm_residual_gain is not None and a.controller != "wbc":
+        p.error(f"--arm-residual-gain applies to --controller wbc only, not {a.controller!r}")
     if a.episodes < 1:
         p.error(f"--episodes must be >= 1, got {a.episodes}")
     rows = []

@@ -125,8 +125,9 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument(
         "--arm-residual-gain",
         type=float,
-        default=1.0,
-        help="scale of the WBC policy's arm residual on its IK prior (1: as trained)",
+        default=None,
+        help="scale of the WBC policy's arm residual on its IK prior (default 1: as trained); "
+        "--controller wbc only",
     )
     p.add_argument("--orientation", default="top_down", choices=REACH_ORIENTATIONS)
     p.add_argument("--ee-heights", type=_floats, default=(0.3, 0.45, 0.6))
@@ -148,6 +149,8 @@ def main(argv: list[str] | None = None) -> dict:
     )
     p.add_argument("--out", default=".")
     a = p.parse_args(argv)
+    if a.arm_residual_gain is not None and a.controller != "wbc":
+        p.error(f"--arm-residual-gain applies to --controller wbc only, not {a.controller!r}")
     # EvalConfig validates the grid and the timing (heights > 0, 0 < measure <= seconds).
     grid = EvalConfig(
         ee_heights=a.ee_heights,
@@ -178,7 +181,7 @@ def main(argv: list[str] | None = None) -> dict:
     out = {
         "checkpoint": a.checkpoint,
         "controller": a.controller,
-        "arm_residual_gain": a.arm_residual_gain,
+        "arm_residual_gain": getattr(controller, "arm_residual_gain", None),
         "orientation": a.orientation,
         "collisions": a.collisions,
         "solver": a.solver,

@@ -2,6 +2,8 @@
 
 import json
 
+import pytest
+
 from experiments.expert_success import main
 
 
@@ -20,3 +22,10 @@ def test_counts_successes_and_sums_the_expert_event_log(tmp_path):
     phases = {"above", "down", "close", "lift", "hold", "done"}
     assert set(row["failed_in_phase"]) <= phases
     assert set(row["phase_timeouts"]) <= phases - {"done"}
+    assert row["arm_residual_gain"] is None  # the decoupled arm has no residual
+
+
+def test_names_an_arm_residual_gain_given_to_the_decoupled_arm(capsys):
+    with pytest.raises(SystemExit):
+        main(["--controller", "decoupled", "--arm-residual-gain", "0.5", "--episodes", "1"])
+    assert "--arm-residual-gain applies to --controller wbc only" in capsys.readouterr().err

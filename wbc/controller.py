@@ -126,6 +126,14 @@ class DecoupledController:
 DEMO_ARM_RESIDUAL_GAIN = 0.0
 
 
+def demo_arm_residual_gain(spec: str, gain: float | None) -> float | None:
+    """The arm residual gain the demonstration tools run controller `spec` with: `gain` when one
+    is given, else `DEMO_ARM_RESIDUAL_GAIN` for the WBC and None (not applicable) otherwise."""
+    if gain is not None:
+        return gain
+    return DEMO_ARM_RESIDUAL_GAIN if spec == "wbc" else None
+
+
 class WholeBodyPolicyController:
     """The trained whole-body policy as a controller (50 Hz; call once per control step).
 
@@ -208,18 +216,26 @@ class WholeBodyPolicyController:
 
 
 def make_controller(
-    spec: str, checkpoint: str | Path = "checkpoints/wbc", arm_residual_gain: float = 1.0
+    spec: str, checkpoint: str | Path = "checkpoints/wbc", arm_residual_gain: float | None = None
 ) -> LowLevelController:
     """The low-level controller named by `spec`: "decoupled", "wbc" (the policy in `checkpoint`,
-    its arm residual scaled by `arm_residual_gain`, see `WholeBodyPolicyController`) or
-    "module:Class" (any class with the `LowLevelController` methods, built without arguments).
+    its arm residual scaled by `arm_residual_gain`, None: 1 as trained; see
+    `WholeBodyPolicyController`) or "module:Class" (any class with the `LowLevelController`
+    methods, built without arguments). A gain named for another controller is an error, not
+    silently ignored.
     """
+    if spec != "wbc" and arm_residual_gain is not None:
+        raise ValueError(
+            f"arm_residual_gain={arm_residual_gain} applies to the 'wbc' controller only, "
+            f"not {spec!r}"
+        )
     if spec == "decoupled":
         return DecoupledController()
     if spec == "wbc":
         if not Path(checkpoint).exists():
             raise FileNotFoundError(f"WBC checkpoint folder not found: {checkpoint}")
-        return WholeBodyPolicyController(checkpoint, arm_residual_gain=arm_residual_gain)
+        gain = 1.0 if arm_residual_gain is None else arm_residual_gain
+        return WholeBodyPolicyController(checkpoint, arm_residual_gain=gain)
     if ":" not in spec:
         raise ValueError(f"controller must be 'decoupled', 'wbc' or 'module:Class', got {spec!r}")
     import importlib

@@ -163,3 +163,15 @@ def test_arm_residual_gain_rejects_a_bad_value(gain):
 
     with pytest.raises(ValueError, match="arm_residual_gain"):
         WholeBodyPolicyController(SHIPPED_WBC, arm_residual_gain=gain)
+
+
+def test_make_controller_names_a_gain_given_to_a_controller_without_a_residual():
+    from wbc.controller import DEMO_ARM_RESIDUAL_GAIN, demo_arm_residual_gain, make_controller
+
+    with pytest.raises(ValueError, match="'wbc' controller only"):
+        make_controller("decoupled", arm_residual_gain=0.5)
+    assert isinstance(make_controller("decoupled"), DecoupledController)
+    # The demonstration tools' default: the demo gain for the WBC, nothing for the others.
+    assert demo_arm_residual_gain("wbc", None) == DEMO_ARM_RESIDUAL_GAIN
+    assert demo_arm_residual_gain("wbc", 0.7) == 0.7
+    assert demo_arm_residual_gain("decoupled", None) is None
