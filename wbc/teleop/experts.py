@@ -134,7 +134,8 @@ class ExpertConfig:
       base_hold: joystick station keeping and base positioning (see `BaseHold`).
       servo_gain: [1/s] the operator's visual servoing: the commanded EE target moves by this
         times the EE error per second (integral action), so a controller's steady offset is
-        corrected the way a person corrects what they see. 0 commands the target as is.
+        corrected the way a person corrects what they see. 0 commands the target as is. An
+        expert whose `servo` is False (the shelf's) never servos.
       servo_max: [m] bound on that correction.
       servo_contact_leak: [1/s] while the hand touches a fixed surface (a table, the floor, a
         shelf board: geoms welded to the world), the correction stops pushing it down: its
@@ -248,8 +249,8 @@ class ScriptedExpert:
     # Whether this operator servos the hand onto its targets (`ExpertConfig.servo_gain`). The
     # servo corrects an offset the controller leaves, and through the learned WBC it also moves
     # the command the legs answer to, so the trunk crouches for a floor target the arm alone
-    # cannot reach (ground and trash grasps at `--arm-residual-gain 0` fail without it:
-    # docs/BENCHMARKS.md, "The shelf through the WBC").
+    # cannot reach (without it the ground and trash grasps at `--arm-residual-gain 0` succeed in
+    # 14 and 11 fewer of 60 episodes: docs/BENCHMARKS.md, "The shelf through the WBC").
     servo: bool = True
 
     def __init__(
