@@ -23,6 +23,16 @@ from wbc.teleop.shaping import RateLimits
 from wbc.teleop.transforms import axis_angle_to_mat, mat_to_quat
 
 
+def _reset_scene(task: str, seed: int = 0, split: str = "id"):
+    """(scene, variant, model, data) of `task`'s variant, built and reset (`Scene.reset` runs
+    `mj_forward`, so positions and contacts are current)."""
+    scene = make_scene(task)
+    variant = scene.sample(seed, split)
+    model, data = scene.build(variant)
+    scene.reset(model, data, variant)
+    return scene, variant, model, data
+
+
 def test_base_hold_deadzone_direction_and_cap():
     hold = BaseHold(enabled=True, gain=1.5, deadzone=0.02, max_speed=0.3)
     # Inside the deadzone the operator does not touch the joystick.
@@ -90,10 +100,7 @@ def test_target_less_phase_holds_the_last_world_target(hold_world):
     """Closing the jaws (no target of its own): with `hold_world` the command follows the trunk's
     turn so that the hand stays on the grasp point; without it the command stays put in the
     trunk's frame."""
-    scene = make_scene("tabletop_grasp")
-    variant = scene.sample(0, "id")
-    model, data = scene.build(variant)
-    scene.reset(model, data, variant)
+    scene, variant, model, data = _reset_scene("tabletop_grasp")
     cfg = ExpertConfig(
         hold_world=hold_world, rate=RateLimits(ee_speed=100.0, ee_angular_speed=100.0)
     )
@@ -131,11 +138,7 @@ def _table_under_the_hand(model, data) -> None:
 
 
 def test_hand_contact_counts_fixed_surfaces_not_objects():
-    scene = make_scene("tabletop_grasp")
-    variant = scene.sample(0, "id")
-    model, data = scene.build(variant)
-    scene.reset(model, data, variant)
-    mujoco.mj_forward(model, data)
+    scene, variant, model, data = _reset_scene("tabletop_grasp")
     masks = hand_and_fixed_geoms(model)
     assert not hand_on_fixed_surface(data, masks)  # the start: the hand up in the air
     place_in_gripper(model, data, variant.target)
@@ -148,11 +151,7 @@ def test_hand_contact_counts_fixed_surfaces_not_objects():
 def test_servo_eases_off_instead_of_pressing_into_a_table(on_table):
     """`servo_contact_leak`: a downward correction decays while the hand touches the table,
     whatever the error; in the air it keeps integrating the error."""
-    scene = make_scene("tabletop_grasp")
-    variant = scene.sample(0, "id")
-    model, data = scene.build(variant)
-    scene.reset(model, data, variant)
-    mujoco.mj_forward(model, data)
+    scene, variant, model, data = _reset_scene("tabletop_grasp")
     cfg = ExpertConfig(servo_gain=1.0, servo_contact_leak=5.0)
     expert = make_expert(scene, variant, cfg, seed=0)
     expert.reset(model, data)
@@ -178,10 +177,7 @@ def test_events_log_a_timeout_and_a_failed_check_then_the_retry():
     """A lift that never gets there (the sim is not stepped) with the cube still on the table:
     the phase ends on its timeout, its grasp check fails, and the expert goes back to the
     approach; the log says so, which is what expert_success.py sums."""
-    scene = make_scene("tabletop_grasp")
-    variant = scene.sample(0, "id")
-    model, data = scene.build(variant)
-    scene.reset(model, data, variant)
+    scene, variant, model, data = _reset_scene("tabletop_grasp")
     expert = make_expert(scene, variant, ExpertConfig(), seed=0)
     expert.reset(model, data)
     names = [p.name for p in expert.phases]
@@ -200,10 +196,7 @@ def test_events_log_a_timeout_and_a_failed_check_then_the_retry():
 
 
 def test_shelf_retry_aims_at_where_the_object_is_now():
-    scene = make_scene("shelf_rearrange")
-    variant = scene.sample(0, "id")
-    model, data = scene.build(variant)
-    scene.reset(model, data, variant)
+    scene, variant, model, data = _reset_scene("shelf_rearrange")
     expert = make_expert(scene, variant, ExpertConfig(), seed=0)
     front, go_in = expert.phases[0], expert.phases[1]
     assert (front.name, go_in.name) == ("front", "in")
@@ -222,11 +215,7 @@ def test_shelf_retry_aims_at_where_the_object_is_now():
 def test_only_experts_that_servo_integrate_the_hand_error(task):
     """The shelf operator sends the hand where the object is and lets the arm put it there; the
     other experts integrate the EE error into their command (`ExpertConfig.servo_gain`)."""
-    scene = make_scene(task)
-    variant = scene.sample(0, "id")
-    model, data = scene.build(variant)
-    scene.reset(model, data, variant)
-    mujoco.mj_forward(model, data)
+    scene, variant, model, data = _reset_scene(task)
     expert = make_expert(scene, variant, ExpertConfig(servo_gain=1.0), seed=0)
     expert.reset(model, data)
     for k in range(1, 4):  # the first phase's target is centimetres from the hand
@@ -239,10 +228,7 @@ def test_only_experts_that_servo_integrate_the_hand_error(task):
 
 
 def test_shelf_expert_goes_in_slowly_and_pulls_out_clear_of_the_board():
-    scene = make_scene("shelf_rearrange")
-    variant = scene.sample(3, "ood")
-    model, data = scene.build(variant)
-    scene.reset(model, data, variant)
+    scene, variant, model, data = _reset_scene("shelf_rearrange", 3, "ood")
     expert = make_expert(scene, variant, ExpertConfig(), seed=3)
     phase = {p.name: p for p in expert.phases}
     grasp = phase["in"].target(model, data)[0]
@@ -276,10 +262,7 @@ def test_finger_drop_on_hand_made_rotations():
 def test_grasp_target_keeps_the_finger_tips_above_the_support(task, seed):
     from wbc.teleop.experts import finger_boxes, finger_drop
 
-    scene = make_scene(task)
-    variant = scene.sample(seed, "id")
-    model, data = scene.build(variant)
-    scene.reset(model, data, variant)
+    scene, variant, model, data = _reset_scene(task, seed)
     expert = make_expert(scene, variant, expert_config_for(_Walker()), seed=seed)
     expert.reset(model, data)
     down = next(p for p in expert.phases if p.name == "down")
@@ -296,10 +279,7 @@ def test_grasp_target_keeps_the_finger_tips_above_the_support(task, seed):
 
 
 def test_trash_carry_keeps_the_grasp_orientation():
-    scene = make_scene("trash_pickup")
-    variant = scene.sample(0, "id")
-    model, data = scene.build(variant)
-    scene.reset(model, data, variant)
+    scene, variant, model, data = _reset_scene("trash_pickup")
     expert = make_expert(scene, variant, expert_config_for(_Walker()), seed=0)
     expert.reset(model, data)
     phases = {p.name: p for p in expert.phases}
@@ -313,11 +293,7 @@ def test_an_approach_that_pushes_the_object_away_gives_up_and_retries(retries_le
     """The cube moved 3 cm under the descending hand (teleported here): with `pushed_tol` 2 cm
     the `down` phase logs "pushed" and goes back to the approach, aimed at where the cube is
     now; with no retries left it goes on. A 1 cm nudge does not count."""
-    scene = make_scene("tabletop_grasp")
-    variant = scene.sample(0, "id")
-    model, data = scene.build(variant)
-    scene.reset(model, data, variant)
-    mujoco.mj_forward(model, data)
+    scene, variant, model, data = _reset_scene("tabletop_grasp")
     expert = make_expert(scene, variant, ExpertConfig(pushed_tol=0.02), seed=0)
     expert.reset(model, data)
     names = [p.name for p in expert.phases]
