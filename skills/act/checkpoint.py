@@ -20,7 +20,7 @@ import jax
 import orbax.checkpoint as ocp
 
 from skills.act.config import ACTConfig, ACTSpec
-from skills.data import NormStats
+from skills.data.normalize import NormStats
 from skills.types import Params
 
 FORMAT = "wildlma-skill-act"

@@ -26,7 +26,7 @@ from skills.act.end_signal import EndDetector
 from skills.act.ensemble import TemporalEnsembler
 from skills.act.features import make_feature_fn
 from skills.act.model import PolicyInputs, init_act, make_act
-from skills.data import NormStats
+from skills.data.normalize import NormStats
 from skills.types import Params
 
 

@@ -28,7 +28,9 @@ from skills.act.checkpoint import CheckpointWriter
 from skills.act.config import ACTConfig, ACTSpec
 from skills.act.loss import ACTBatch, act_eval_loss, act_loss
 from skills.act.model import ACT, PolicyInputs
-from skills.data import EpisodeData, NormStats, flat_chunk_indices
+from skills.data.chunks import flat_chunk_indices
+from skills.data.episodes import EpisodeData
+from skills.data.normalize import NormStats
 from skills.types import Metrics, Params
 
 

@@ -9,7 +9,7 @@ import pytest
 
 from skills.act.end_signal import EndDetector, end_detector_step
 from skills.act.ensemble import TemporalEnsembler
-from skills.data import END_FRAMES, end_labels
+from skills.data.episodes import END_FRAMES, end_labels
 
 
 def _run(probs, **kw):

@@ -13,7 +13,8 @@ from skills.act.config import ACTConfig
 from skills.act.features import build_feature_cache
 from skills.act.model import PolicyInputs
 from skills.act.policy import SkillObservation, SkillRunner, load_policy
-from skills.data import load_dataset, read_episode
+from skills.data.dataset import load_dataset
+from skills.data.episodes import read_episode
 
 
 @pytest.fixture(scope="module")

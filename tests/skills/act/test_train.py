@@ -25,7 +25,9 @@ from skills.act.train import (
     make_train_arrays,
     split_episodes,
 )
-from skills.data import dataset_norm_stats, load_dataset, write_synthetic_dataset
+from skills.data.dataset import load_dataset
+from skills.data.normalize import dataset_norm_stats
+from skills.data.synthetic import write_synthetic_dataset
 from skills.encoders import EncoderConfig
 
 
@@ -77,7 +79,7 @@ def test_feature_cache_key_and_reuse(smoke_run):
         assert other[0] != base
     # The cached map of a frame equals the backbone on that frame.
     from skills.act.features import jitted_feature_fn
-    from skills.data import read_episode
+    from skills.data.episodes import read_episode
 
     ep = read_episode(ds.paths[1])
     frame = np.asarray(
@@ -189,7 +191,7 @@ def test_resume(smoke_run, tmp_path, train_skill):
 
 
 def test_split_and_texts():
-    from skills.data import make_synthetic_episode
+    from skills.data.synthetic import make_synthetic_episode
 
     eps = [make_synthetic_episode(i, length=12, image_hw=(8, 8)) for i in range(5)]
     assert split_episodes(eps, 0.2) == ([0, 1, 2, 3], [4])
