@@ -3,8 +3,9 @@
 The backbone never trains, so its (h, w, C) map of each camera frame is computed once and stored
 as float16 under `<cache_root>/<key>/`, where the key hashes the backbone, variant, image size,
 the weights' fingerprint, the cameras and the dataset's fingerprint
-(`skills.data.dataset.dataset_fingerprint`). Training then only touches the policy. A cache folder is built under a
-temporary name and renamed into place when complete, so an interrupted build is never read.
+(`skills.data.dataset.dataset_fingerprint`). Training then only touches the policy. A cache folder
+is built under a temporary name and renamed into place when complete, so an interrupted build is
+never read.
 
 Layout: `features.npy` (N, n_cam, h, w, C) float16 over all frames of all episodes in order, and
 `meta.json` (the key's parts, episode file names and lengths).

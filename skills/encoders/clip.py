@@ -22,8 +22,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from skills.encoders.interp import resize_pos_embed
-from skills.encoders.layers import Transformer, causal_mask
+from skills.encoders.layers import Transformer, causal_mask, patch_embedding, patch_tokens
 
 CLIP_MEAN = (0.48145466, 0.4578275, 0.40821073)
 CLIP_STD = (0.26862954, 0.26130258, 0.27577711)
@@ -105,14 +104,7 @@ class ClipVision(nn.Module):
 
     def setup(self):
         s = self.spec
-        self.conv1 = nn.Conv(
-            s.width,
-            (s.patch, s.patch),
-            strides=(s.patch, s.patch),
-            padding="VALID",
-            use_bias=False,
-            dtype=self.dtype,
-        )
+        self.conv1 = patch_embedding(s.width, s.patch, use_bias=False, dtype=self.dtype)
         scale = s.width**-0.5
         gh, gw = s.pos_grid
         self.class_embedding = self.param(
@@ -138,15 +130,10 @@ class ClipVision(nn.Module):
     def _tokens(self, x: jax.Array) -> tuple[jax.Array, tuple[int, int]]:
         """Normalised images (B, H, W, 3) -> tokens (B, 1 + h*w, W) after ln_pre, and (h, w)."""
         s = self.spec
-        if x.shape[1] % s.patch or x.shape[2] % s.patch:
-            raise ValueError(f"image size {x.shape[1:3]} is not a multiple of patch {s.patch}")
-        patches = self.conv1(x)  # (B, h, w, W)
-        b, h, w, c = patches.shape
-        patches = patches.reshape(b, h * w, c)
-        cls = jnp.broadcast_to(self.class_embedding.astype(patches.dtype), (b, 1, c))
-        pos = resize_pos_embed(self.positional_embedding, s.pos_grid, (h, w))  # (1 + hw, W)
-        tokens = jnp.concatenate([cls, patches], axis=1) + pos.astype(patches.dtype)
-        return self.ln_pre(tokens), (h, w)
+        tokens, hw = patch_tokens(
+            x, self.conv1, self.class_embedding, self.positional_embedding, s.pos_grid, s.patch
+        )  # (B, 1 + hw, W)
+        return self.ln_pre(tokens), hw
 
     def __call__(self, x: jax.Array) -> jax.Array:
         """Pooled image embedding (CLIP's `encode_image`).

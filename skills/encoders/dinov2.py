@@ -19,8 +19,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from skills.encoders.interp import resize_pos_embed
-from skills.encoders.layers import Transformer
+from skills.encoders.layers import Transformer, patch_embedding, patch_tokens
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,13 +67,7 @@ class Dinov2(nn.Module):
 
     def setup(self):
         s = self.spec
-        self.patch_embed = nn.Conv(
-            s.width,
-            (s.patch, s.patch),
-            strides=(s.patch, s.patch),
-            padding="VALID",
-            dtype=self.dtype,
-        )
+        self.patch_embed = patch_embedding(s.width, s.patch, use_bias=True, dtype=self.dtype)
         self.cls_token = self.param("cls_token", nn.initializers.normal(1e-6), (s.width,))
         self.pos_embed = self.param(
             "pos_embed", nn.initializers.normal(0.02), (1 + s.pos_grid**2, s.width)
@@ -102,13 +95,9 @@ class Dinov2(nn.Module):
           (B, H / patch, W / patch, C) final-LayerNorm patch tokens (class token dropped).
         """
         s = self.spec
-        if x.shape[1] % s.patch or x.shape[2] % s.patch:
-            raise ValueError(f"image size {x.shape[1:3]} is not a multiple of patch {s.patch}")
-        patches = self.patch_embed(x)  # (B, h, w, C)
-        b, h, w, c = patches.shape
-        cls = jnp.broadcast_to(self.cls_token.astype(patches.dtype), (b, 1, c))
-        pos = resize_pos_embed(self.pos_embed, (s.pos_grid, s.pos_grid), (h, w))  # (1 + hw, C)
-        tokens = jnp.concatenate([cls, patches.reshape(b, h * w, c)], axis=1)
-        tokens = tokens + pos.astype(tokens.dtype)  # (B, 1 + hw, C)
+        grid = (s.pos_grid, s.pos_grid)
+        tokens, (h, w) = patch_tokens(
+            x, self.patch_embed, self.cls_token, self.pos_embed, grid, s.patch
+        )  # (B, 1 + hw, C)
         tokens = self.norm(self.transformer(tokens))  # (B, 1 + hw, C)
-        return tokens[:, 1:].reshape(b, h, w, c)
+        return tokens[:, 1:].reshape(x.shape[0], h, w, s.width)

@@ -24,6 +24,8 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
+from skills.encoders.interp import resize_pos_embed
+
 
 def quick_gelu(x: jax.Array) -> jax.Array:
     """OpenAI CLIP's activation, `x * sigmoid(1.702 x)`."""
@@ -296,3 +298,47 @@ class Transformer(nn.Module):
         for block in self.blocks[:-1]:
             x = block(x)
         return self.blocks[-1].value_path(x)
+
+
+def patch_embedding(width: int, patch: int, *, use_bias: bool, dtype: Any) -> nn.Conv:
+    """The ViT patchifier: a `patch` x `patch` convolution with stride `patch`, to `width` channels."""
+    return nn.Conv(
+        width,
+        (patch, patch),
+        strides=(patch, patch),
+        padding="VALID",
+        use_bias=use_bias,
+        dtype=dtype,
+    )
+
+
+def patch_tokens(
+    x: jax.Array,
+    embed: nn.Module,
+    cls_token: jax.Array,
+    pos_embed: jax.Array,
+    pos_grid: tuple[int, int],
+    patch: int,
+) -> tuple[jax.Array, tuple[int, int]]:
+    """ViT input tokens: the class token, then the patches, plus the resized position embedding.
+
+    Args:
+      x: (B, H, W, 3) normalised images, H and W multiples of `patch`.
+      embed: the patchifier (`patch_embedding`), (B, H, W, 3) -> (B, h, w, C).
+      cls_token: (C,) class token.
+      pos_embed: (1 + gh * gw, C) position embedding on its stored grid.
+      pos_grid: (gh, gw), the stored grid, bicubically resized to (h, w).
+      patch: patch size in pixels.
+
+    Returns:
+      tokens: (B, 1 + h * w, C).
+      (h, w): the patch grid.
+    """
+    if x.shape[1] % patch or x.shape[2] % patch:
+        raise ValueError(f"image size {x.shape[1:3]} is not a multiple of patch {patch}")
+    patches = embed(x)  # (B, h, w, C)
+    b, h, w, c = patches.shape
+    cls = jnp.broadcast_to(cls_token.astype(patches.dtype), (b, 1, c))
+    pos = resize_pos_embed(pos_embed, pos_grid, (h, w))  # (1 + hw, C)
+    tokens = jnp.concatenate([cls, patches.reshape(b, h * w, c)], axis=1)
+    return tokens + pos.astype(tokens.dtype), (h, w)  # (B, 1 + hw, C)
