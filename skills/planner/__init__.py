@@ -14,6 +14,7 @@ from skills.planner.builder import (
 )
 from skills.planner.coarse import Decomposer, Decomposition, LLMDecomposer
 from skills.planner.fine import FunctionScorer, LLMScorer, NodeScorer, SearchResult, bfs_search
+from skills.planner.graph_nodes import AbstractNode, SceneGraphError, Waypoint
 from skills.planner.llm import LLMClient, LLMError, LLMResponseError, Message, complete_json
 from skills.planner.openai_client import OpenAICompatibleClient, OpenAIConfig
 from skills.planner.plan import (
@@ -26,7 +27,7 @@ from skills.planner.plan import (
     validate_plan,
 )
 from skills.planner.planner import Planner, PlanResult, llm_planner, offline_planner
-from skills.planner.scene_graph import AbstractNode, NodeView, SceneGraph, SceneGraphError, Waypoint
+from skills.planner.scene_graph import NodeView, SceneGraph
 
 __all__ = [
     "AbstractNode",

@@ -20,7 +20,8 @@ from pathlib import Path
 from typing import Any
 
 from skills.interface import Pose2D
-from skills.planner.scene_graph import AbstractNode, SceneGraph, SceneGraphError, Waypoint
+from skills.planner.graph_nodes import AbstractNode, SceneGraphError, Waypoint
+from skills.planner.scene_graph import SceneGraph
 
 
 @dataclasses.dataclass(frozen=True)

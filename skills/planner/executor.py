@@ -167,16 +167,10 @@ class PlanExecutor:
                 i += 1
                 continue
             final = Plan(plan.instruction, tuple(calls), plan.tasks)
+            failed = f"{call} failed ({outcome.reason})"
             if len(replans) >= self.cfg.max_replans or not (0 <= call.task < len(plan.tasks)):
                 why = "no task to replan" if call.task < 0 else f"{len(replans)} replans used"
-                return ExecutionReport(
-                    False,
-                    tuple(steps),
-                    tuple(replans),
-                    final,
-                    state,
-                    f"{call} failed ({outcome.reason}); {why}",
-                )
+                return _stopped(steps, replans, final, state, f"{failed}; {why}")
             task = plan.tasks[call.task]
             if task.query and call.target is not None:
                 exclude.setdefault(task.query, set()).add(call.target)
@@ -190,14 +184,8 @@ class PlanExecutor:
                     task_offset=call.task,
                 )
             except SearchError as e:
-                return ExecutionReport(
-                    False,
-                    tuple(steps),
-                    tuple(replans),
-                    final,
-                    state,
-                    f"{call} failed ({outcome.reason}); replanning found no alternative: {e}",
-                )
+                why = f"replanning found no alternative: {e}"
+                return _stopped(steps, replans, final, state, f"{failed}; {why}")
             # A task already achieved (e.g. the navigation before a failed pick) is re-grounded
             # too; its calls are harmless (navigation from here to a new place).
             replans.append((call, searches))
@@ -213,3 +201,14 @@ class PlanExecutor:
             Plan(plan.instruction, tuple(calls), plan.tasks),
             state,
         )
+
+
+def _stopped(
+    steps: list[StepRecord],
+    replans: list[tuple[SkillCall, tuple[SearchResult, ...]]],
+    plan: Plan,
+    state: SymbolicState,
+    reason: str,
+) -> ExecutionReport:
+    """The report of an execution that gave up at a failed call."""
+    return ExecutionReport(False, tuple(steps), tuple(replans), plan, state, reason)

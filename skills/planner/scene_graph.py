@@ -15,62 +15,15 @@ import functools
 import heapq
 import json
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from skills.interface import Pose2D
+from skills.planner.graph_nodes import AbstractNode, SceneGraphError, Waypoint, validate
 
 FORMAT = "wildlma-scene-graph"
 VERSION = 1
-# Abstract levels, top to bottom. A child's level must be strictly below its parent's.
-LEVELS = ("building", "floor", "room")
-
-
-class SceneGraphError(ValueError):
-    """A scene graph (or its JSON) is malformed; `problems` lists each issue."""
-
-    def __init__(self, problems: Sequence[str]):
-        self.problems = tuple(problems)
-        super().__init__("invalid scene graph:\n" + "\n".join(f"  - {p}" for p in self.problems))
-
-
-@dataclasses.dataclass(frozen=True)
-class AbstractNode:
-    """A building, floor or room.
-
-    Attributes:
-      id: unique id across nodes and waypoints.
-      level: one of LEVELS.
-      name: short name used in prompts ("hallway").
-      description: free text (what the area is, what is there).
-      parent: id of the enclosing abstract node, None for a top-level node.
-    """
-
-    id: str
-    level: str
-    name: str
-    description: str = ""
-    parent: str | None = None
-
-
-@dataclasses.dataclass(frozen=True)
-class Waypoint:
-    """A pose-level node: where the robot stands to act.
-
-    Attributes:
-      id: unique id across nodes and waypoints.
-      parent: id of the enclosing abstract node (usually a room).
-      pose: base pose to stand at (heading faces what is to be manipulated).
-      description: free text (a vision-language model's caption during initial mapping).
-      objects: object names visible / reachable from this pose.
-    """
-
-    id: str
-    parent: str
-    pose: Pose2D
-    description: str = ""
-    objects: tuple[str, ...] = ()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -326,13 +279,18 @@ def _str(where: str, v: Any, problems: list[str], *, optional: bool = False) -> 
     return v
 
 
+def _is_object(where: str, v: Any, keys: tuple[str, ...], problems: list[str]) -> bool:
+    """Whether `v` is a JSON object; records that it is not, and each key outside `keys`."""
+    if not isinstance(v, Mapping):
+        problems.append(f"{where} must be an object")
+        return False
+    problems.extend(f"{where} has unknown key {k!r}" for k in v if k not in keys)
+    return True
+
+
 def _parse_node(i: int, n: Any, problems: list[str]) -> AbstractNode | None:
-    if not isinstance(n, Mapping):
-        problems.append(f"nodes[{i}] must be an object")
+    if not _is_object(f"nodes[{i}]", n, ("id", "level", "name", "description", "parent"), problems):
         return None
-    for k in n:
-        if k not in ("id", "level", "name", "description", "parent"):
-            problems.append(f"nodes[{i}] has unknown key {k!r}")
     return AbstractNode(
         id=_str(f"nodes[{i}].id", n.get("id"), problems) or "",
         level=_str(f"nodes[{i}].level", n.get("level"), problems) or "",
@@ -343,12 +301,9 @@ def _parse_node(i: int, n: Any, problems: list[str]) -> AbstractNode | None:
 
 
 def _parse_wp(i: int, w: Any, problems: list[str]) -> Waypoint | None:
-    if not isinstance(w, Mapping):
-        problems.append(f"waypoints[{i}] must be an object")
+    keys = ("id", "parent", "pose", "description", "objects")
+    if not _is_object(f"waypoints[{i}]", w, keys, problems):
         return None
-    for k in w:
-        if k not in ("id", "parent", "pose", "description", "objects"):
-            problems.append(f"waypoints[{i}] has unknown key {k!r}")
     pose = Pose2D(0.0, 0.0, 0.0)
     p = w.get("pose")
     if not isinstance(p, Mapping) or set(p) != {"x", "y", "yaw"}:
@@ -369,96 +324,3 @@ def _parse_wp(i: int, w: Any, problems: list[str]) -> Waypoint | None:
         description=_str(f"waypoints[{i}].description", w.get("description", ""), problems) or "",
         objects=tuple(objects),
     )
-
-
-def validate(
-    nodes: Iterable[AbstractNode], waypoints: Iterable[Waypoint], edges: Iterable[tuple[str, str]]
-) -> list[str]:
-    """Every problem of a graph, as messages (empty if valid)."""
-    nodes, waypoints, edges = tuple(nodes), tuple(waypoints), tuple(edges)
-    problems: list[str] = []
-    seen: dict[str, str] = {}
-    for kind, n in [("node", n) for n in nodes] + [("waypoint", w) for w in waypoints]:
-        if not n.id:
-            problems.append(f"a {kind} has an empty id")
-        elif n.id in seen:
-            problems.append(f"duplicate id {n.id!r} (a {seen[n.id]} and a {kind})")
-        else:
-            seen[n.id] = kind
-    level_of = {n.id: n.level for n in nodes}
-    for n in nodes:
-        if n.level not in LEVELS:
-            problems.append(f"node {n.id!r} has unknown level {n.level!r}; levels are {LEVELS}")
-        if n.parent is None:
-            continue
-        if n.parent not in seen:
-            problems.append(f"node {n.id!r} has unknown parent {n.parent!r}")
-        elif n.parent not in level_of:
-            problems.append(f"node {n.id!r} has a waypoint ({n.parent!r}) as parent")
-        elif (
-            n.level in LEVELS
-            and level_of[n.parent] in LEVELS
-            and LEVELS.index(level_of[n.parent]) >= LEVELS.index(n.level)
-        ):
-            problems.append(
-                f"node {n.id!r} ({n.level}) cannot be inside {n.parent!r} ({level_of[n.parent]})"
-            )
-    for w in waypoints:
-        if w.parent not in seen:
-            problems.append(f"waypoint {w.id!r} has unknown parent {w.parent!r}")
-        elif w.parent not in level_of:
-            problems.append(f"waypoint {w.id!r} has a waypoint ({w.parent!r}) as parent")
-    has_wp: set[str] = set()
-    parent_of = {n.id: n.parent for n in nodes}
-    for w in waypoints:
-        p: str | None = w.parent
-        hops = 0
-        while p is not None and p not in has_wp and hops <= len(nodes):
-            has_wp.add(p)
-            p, hops = parent_of.get(p), hops + 1
-    for n in nodes:
-        if n.id not in has_wp:
-            problems.append(
-                f"{n.level} {n.id!r} has no waypoints below it (nothing to navigate to)"
-            )
-    if not waypoints:
-        problems.append("the graph has no waypoints")
-    wp_ids = {w.id for w in waypoints}
-    seen_edges: set[frozenset[str]] = set()
-    adj: dict[str, set[str]] = {w: set() for w in wp_ids}
-    for i, (a, b) in enumerate(edges):
-        bad = False
-        for x in (a, b):
-            if x not in seen:
-                problems.append(f"edge {i} ({a!r}, {b!r}) names unknown node {x!r}")
-                bad = True
-            elif x not in wp_ids:
-                problems.append(
-                    f"edge {i} ({a!r}, {b!r}): {x!r} is a {level_of[x]}; edges join waypoints"
-                )
-                bad = True
-        if a == b:
-            problems.append(f"edge {i} joins {a!r} to itself")
-            bad = True
-        key = frozenset((a, b))
-        if key in seen_edges and not bad:
-            problems.append(f"edge {i} ({a!r}, {b!r}) is a duplicate")
-        seen_edges.add(key)
-        if not bad:
-            adj[a].add(b)
-            adj[b].add(a)
-    if waypoints and not problems:
-        start = waypoints[0].id
-        reached = {start}
-        stack = [start]
-        while stack:
-            for v in adj[stack.pop()]:
-                if v not in reached:
-                    reached.add(v)
-                    stack.append(v)
-        lost = [w.id for w in waypoints if w.id not in reached]
-        if lost:
-            problems.append(
-                f"waypoints {lost} are disconnected from {start!r} (no path along edges)"
-            )
-    return problems
