@@ -219,50 +219,37 @@ class RuleDecomposer:
         def nav(query: str, what: str) -> None:
             tasks.append(Task(c.navigate, {}, query, f"navigate to the {what}"))
 
+        def pick(obj: str, loc: str) -> None:
+            q = _at(obj, loc)
+            nav(q, q)
+            tasks.append(Task(c.pick, {"object": obj}, q, f"pick up the {obj}"))
+
+        def place(obj: str, dest: str) -> None:
+            nav(dest, dest)
+            args = {"object": obj, "receptacle": dest}
+            tasks.append(Task(c.place, args, dest, f"place the {obj} {_into(dest)} the {dest}"))
+
         for it in merged:
             if it.kind == "goto":
                 nav(it.loc, it.loc)
                 notes.append(f"go to the {it.loc}")
             elif it.kind == "fetch":
                 for o in it.objs:
-                    q = _at(o, it.loc)
-                    nav(q, q)
-                    tasks.append(Task(c.pick, {"object": o}, q, f"pick up the {o}"))
+                    pick(o, it.loc)
                     held = o
                 notes.append(f"pick up {', '.join(it.objs)}")
             elif it.kind == "deliver":
                 if held is None:
-                    raise PlanError(
-                        [
-                            f"{instruction!r}: 'it' refers to no object picked up earlier; {GRAMMAR_HELP}"
-                        ]
-                    )
-                nav(it.dest, it.dest)
-                tasks.append(
-                    Task(
-                        c.place,
-                        {"object": held, "receptacle": it.dest},
-                        it.dest,
-                        f"place the {held} {_into(it.dest)} the {it.dest}",
-                    )
-                )
+                    why = "'it' refers to no object picked up earlier"
+                    raise PlanError([f"{instruction!r}: {why}; {GRAMMAR_HELP}"])
+                place(held, it.dest)
                 notes.append(f"put the {held} in the {it.dest}")
                 held = None
             elif it.kind == "move":
                 for o in it.objs:
                     if held != o:
-                        q = _at(o, it.loc)
-                        nav(q, q)
-                        tasks.append(Task(c.pick, {"object": o}, q, f"pick up the {o}"))
-                    nav(it.dest, it.dest)
-                    tasks.append(
-                        Task(
-                            c.place,
-                            {"object": o, "receptacle": it.dest},
-                            it.dest,
-                            f"place the {o} {_into(it.dest)} the {it.dest}",
-                        )
-                    )
+                        pick(o, it.loc)
+                    place(o, it.dest)
                     held = None
                 src = f" from the {it.loc}" if it.loc else ""
                 notes.append(f"bring {', '.join(it.objs)}{src} to the {it.dest}, one at a time")
