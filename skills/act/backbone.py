@@ -9,13 +9,15 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from collections.abc import Sequence
+import os
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import jax
 import numpy as np
 
+from skills.act.features import FeatureCache, build_feature_cache
 from skills.encoders import (
     EncoderConfig,
     load_pretrained,
@@ -54,6 +56,26 @@ class Backbone:
 
     def encoder_json(self) -> dict[str, Any]:
         return dataclasses.asdict(self.cfg)
+
+    def feature_cache(
+        self,
+        episode_files: Sequence[str | os.PathLike],
+        *,
+        cameras: Sequence[str],
+        cache_root: str | os.PathLike,
+        progress: Callable[[int, int], None] | None = None,
+    ) -> tuple[FeatureCache, bool]:
+        """`build_feature_cache` of these episodes under this backbone: (cache, built)."""
+        return build_feature_cache(
+            episode_files,
+            encoder=self.encoder,
+            enc_params=self.params,
+            encoder_cfg=self.encoder_json(),
+            fingerprint=self.fingerprint,
+            cameras=cameras,
+            cache_root=cache_root,
+            progress=progress,
+        )
 
     def text_embeddings(self, texts: Sequence[str]) -> np.ndarray:
         """(N, D) CLIP text embeddings, computed once per distinct text.

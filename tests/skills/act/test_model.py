@@ -115,22 +115,12 @@ def test_vae_ignores_padded_actions_and_loss_masks(tiny):
     batch = _batch(cfg, np.random.default_rng(1))
     key = jax.random.key(3)
     changed = batch.replace(actions=jnp.where(batch.is_pad[..., None], 100.0, batch.actions))
-    _, aux1 = model.apply(
-        {"params": params},
-        batch.inputs,
-        batch.actions,
-        batch.is_pad,
-        train=True,
-        rngs={"latent": key},
-    )
-    _, aux2 = model.apply(
-        {"params": params},
-        changed.inputs,
-        changed.actions,
-        changed.is_pad,
-        train=True,
-        rngs={"latent": key},
-    )
+
+    def vae_aux(b):
+        args = (b.inputs, b.actions, b.is_pad)
+        return model.apply({"params": params}, *args, train=True, rngs={"latent": key})[1]
+
+    aux1, aux2 = vae_aux(batch), vae_aux(changed)
     np.testing.assert_allclose(aux1["mu"], aux2["mu"], atol=1e-5)
     # ...and the eval loss does not see targets past the episode end.
     evaluate = jax.jit(lambda p, b: act_eval_loss(p, b, model=model, cfg=cfg))

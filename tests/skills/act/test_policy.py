@@ -10,7 +10,6 @@ import pytest
 
 from skills.act.checkpoint import CheckpointError, load_checkpoint
 from skills.act.config import ACTConfig
-from skills.act.features import build_feature_cache
 from skills.act.model import PolicyInputs
 from skills.act.policy import SkillObservation, SkillRunner, load_policy
 from skills.data.dataset import load_dataset
@@ -52,15 +51,7 @@ def test_inference_matches_training_path(policy_and_run):
     policy, run, cfg = policy_and_run
     ds = load_dataset(cfg.data, images=False)
     b = policy.backbone
-    cache, built = build_feature_cache(
-        ds.paths,
-        encoder=b.encoder,
-        enc_params=b.params,
-        encoder_cfg=b.encoder_json(),
-        fingerprint=b.fingerprint,
-        cameras=policy.cfg.cameras,
-        cache_root=cfg.cache_dir,
-    )
+    cache, built = b.feature_cache(ds.paths, cameras=policy.cfg.cameras, cache_root=cfg.cache_dir)
     assert not built
     ep = read_episode(ds.paths[2])
     t = 11

@@ -97,14 +97,8 @@ def test_overfit_and_checkpoint_round_trip(smoke_run, tmp_path):
     ds = load_dataset(data_dir, images=False)
     episodes = list(ds.episodes)
     backbone = load_backbone(cfg.encoder_config, seed=cfg.backbone_seed)
-    cache, _ = build_feature_cache(
-        ds.paths,
-        encoder=backbone.encoder,
-        enc_params=backbone.params,
-        encoder_cfg=backbone.encoder_json(),
-        fingerprint=backbone.fingerprint,
-        cameras=("head", "wrist"),
-        cache_root=tmp_path / "cache",
+    cache, _ = backbone.feature_cache(
+        ds.paths, cameras=("head", "wrist"), cache_root=tmp_path / "cache"
     )
     act_cfg = cfg.act_config  # the smoke policy: its train step is already compiled
     spec = ACTSpec(state_dim=6, action_dim=11, feature_dim=32, grid=(4, 4), text_dim=32)
