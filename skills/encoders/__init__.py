@@ -17,7 +17,7 @@ from skills.encoders.api import (
     make_image_encoder,
     params_fingerprint,
 )
-from skills.encoders.convert import CheckpointMismatchError
+from skills.encoders.rules import CheckpointMismatchError
 from skills.encoders.tokenizer import ClipTokenizer
 
 __all__ = [

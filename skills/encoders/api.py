@@ -26,7 +26,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from skills.encoders import checkpoints, convert
+from skills.encoders import checkpoints, convert, rules
 from skills.encoders.clip import CLIP_MEAN, CLIP_STD, CLIP_VARIANTS, ClipSpec, ClipText, ClipVision
 from skills.encoders.clip import clip_logits as _clip_logits
 from skills.encoders.dinov2 import DINOV2_VARIANTS, Dinov2, Dinov2Spec
@@ -329,12 +329,12 @@ def convert_state_dict(cfg: EncoderConfig, sd: dict[str, np.ndarray]) -> tuple[P
     """
     layout, backbone = checkpoints.detect_layout(sd)
     if backbone != cfg.backbone:
-        raise convert.CheckpointMismatchError(
+        raise rules.CheckpointMismatchError(
             f"checkpoint is a {backbone} ({layout}) state dict but cfg.backbone is {cfg.backbone!r}"
         )
     sd = checkpoints.strip_for_layout(sd, layout)
     params = convert.convert_layout(layout, sd, cfg.spec)
-    convert.validate_shapes(params, expected_shapes(cfg), f"{cfg.backbone} {cfg.variant}")
+    rules.validate_shapes(params, expected_shapes(cfg), f"{cfg.backbone} {cfg.variant}")
     return params, layout
 
 
@@ -357,18 +357,18 @@ def load_pretrained(cfg: EncoderConfig, path: str | os.PathLike) -> Params:
     if path.suffix == ".msgpack":
         data = checkpoints.load_params(path)
         if (data["backbone"], data["variant"]) != (cfg.backbone, cfg.variant):
-            raise convert.CheckpointMismatchError(
+            raise rules.CheckpointMismatchError(
                 f"{path} holds {data['backbone']} {data['variant']}, "
                 f"cfg asks for {cfg.backbone} {cfg.variant}"
             )
         act = data.get("clip_act", "")
         if cfg.backbone == "clip" and act and act != cfg.clip_act:
-            raise convert.CheckpointMismatchError(
+            raise rules.CheckpointMismatchError(
                 f"{path} holds CLIP weights trained with {act!r} but cfg.clip_act is "
                 f"{cfg.clip_act!r}; use EncoderConfig(..., clip_act={act!r})"
             )
         params = data["params"]
-        convert.validate_shapes(params, expected_shapes(cfg), f"{cfg.backbone} {cfg.variant}")
+        rules.validate_shapes(params, expected_shapes(cfg), f"{cfg.backbone} {cfg.variant}")
     else:
         params, _ = convert_state_dict(cfg, checkpoints.read_state_dict(path))
     return jax.tree.map(jnp.asarray, params)

@@ -1,9 +1,8 @@
 """Checkpoint conversion: upstream PyTorch state dicts -> this package's Flax params trees.
 
-Each layout is a list of rules "this upstream key, transformed, goes to this params path". Applying
-the rules records which upstream keys were used; a checkpoint with keys the rules need but it lacks
-(missing), keys no rule uses (unexpected) or arrays of the wrong shape raises
-`CheckpointMismatchError`, naming them. Layouts:
+Each layout is a list of `rules.Rule`s ("this upstream key, transformed, goes to this params
+path"); `rules.apply_rules` applies them and names missing, unexpected or ill-shaped keys in a
+`CheckpointMismatchError`. Layouts:
 
 - `clip_openai`: OpenAI CLIP (`ViT-B-16.pt`, TorchScript or plain) and open_clip checkpoints
   (`open_clip_pytorch_model.bin` / `open_clip_model.safetensors`; same key names).
@@ -12,179 +11,28 @@ the rules records which upstream keys were used; a checkpoint with keys the rule
 - `resnet_hf`: `transformers.ResNetModel` / `ResNetForImageClassification` (microsoft/resnet-18).
 - `dinov2_hub`: torch hub `dinov2_vits14` / `dinov2_vitb14` (`dinov2_vits14_pretrain.pth`).
 - `dinov2_hf`: `transformers.Dinov2Model` (facebook/dinov2-small, -base).
-
-Torch layouts become Flax layouts by `linear.T`, `conv.transpose(2, 3, 1, 0)`, LayerNorm
-`weight -> scale`, and splitting fused `in_proj` / `qkv` weights into q, k, v.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import re
-from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
 import numpy as np
 
-StateDict = Mapping[str, np.ndarray]
-Transform = Callable[[np.ndarray], np.ndarray]
-
-
-class CheckpointMismatchError(ValueError):
-    """A checkpoint does not match the expected layout or model size."""
-
-
-def _identity(x: np.ndarray) -> np.ndarray:
-    return x
-
-
-def linear_t(x: np.ndarray) -> np.ndarray:
-    """torch Linear weight (out, in) -> Flax Dense kernel (in, out)."""
-    return np.ascontiguousarray(x.T)
-
-
-def conv_t(x: np.ndarray) -> np.ndarray:
-    """torch Conv2d weight (O, I, kh, kw) -> Flax Conv kernel (kh, kw, I, O)."""
-    return np.ascontiguousarray(x.transpose(2, 3, 1, 0))
-
-
-def _chunk(i: int, n: int = 3, then: Transform = _identity) -> Transform:
-    """Row chunk `i` of `n` (fused q/k/v along dim 0), then `then`."""
-
-    def f(x: np.ndarray) -> np.ndarray:
-        if x.shape[0] % n:
-            raise CheckpointMismatchError(
-                f"fused tensor of shape {x.shape} is not divisible by {n}"
-            )
-        size = x.shape[0] // n
-        return then(x[i * size : (i + 1) * size])
-
-    return f
-
-
-def _squeeze_leading(x: np.ndarray) -> np.ndarray:
-    """(1, 1, C) / (1, N, C) class tokens and positional embeddings -> drop leading 1s."""
-    while x.ndim > 1 and x.shape[0] == 1:
-        x = x[0]
-    return x
-
-
-@dataclasses.dataclass(frozen=True)
-class Rule:
-    """Upstream key `src`, transformed by `fn`, is stored at params path `dst`."""
-
-    src: str
-    dst: tuple[str, ...]
-    fn: Transform = _identity
-
-
-def _set(tree: dict[str, Any], path: tuple[str, ...], value: np.ndarray) -> None:
-    for name in path[:-1]:
-        tree = tree.setdefault(name, {})
-    tree[path[-1]] = value
-
-
-def _natural(key: str) -> list[Any]:
-    """Sort key that orders `layers.2` before `layers.10`."""
-    return [int(p) if p.isdigit() else p for p in re.split(r"(\d+)", key)]
-
-
-def _fmt(keys: Iterable[str], limit: int = 20) -> str:
-    keys = sorted(keys, key=_natural)
-    head = ", ".join(keys[:limit])
-    return head + (f", ... ({len(keys) - limit} more)" if len(keys) > limit else "")
-
-
-def apply_rules(
-    sd: StateDict, rules: Iterable[Rule], ignore: Iterable[str] = (), layout: str = ""
-) -> dict[str, Any]:
-    """Builds a params tree from a state dict by rules, failing loudly on any mismatch.
-
-    Args:
-      sd: upstream state dict (numpy arrays).
-      rules: conversion rules.
-      ignore: regexes (full match) of upstream keys that carry no weights (buffers, ids).
-      layout: name used in error messages.
-
-    Returns:
-      Nested dict of float32 numpy arrays.
-
-    Raises:
-      CheckpointMismatchError: naming missing and unexpected keys.
-    """
-    out: dict[str, Any] = {}
-    used: set[str] = set()
-    missing: list[str] = []
-    for rule in rules:
-        if rule.src not in sd:
-            missing.append(rule.src)
-            continue
-        used.add(rule.src)
-        _set(out, rule.dst, np.asarray(rule.fn(np.asarray(sd[rule.src])), dtype=np.float32))
-    ignore_re = [re.compile(p) for p in ignore]
-    unexpected = [k for k in sd if k not in used and not any(p.fullmatch(k) for p in ignore_re)]
-    if missing or unexpected:
-        parts = [f"checkpoint does not match layout {layout!r}"]
-        if missing:
-            parts.append(f"missing keys ({len(missing)}): {_fmt(missing)}")
-        if unexpected:
-            parts.append(f"unexpected keys ({len(unexpected)}): {_fmt(unexpected)}")
-        raise CheckpointMismatchError("; ".join(parts))
-    return out
-
-
-def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    """Nested dict -> {"a/b/c": leaf}."""
-    flat: dict[str, Any] = {}
-    for k, v in tree.items():
-        path = f"{prefix}{k}"
-        if isinstance(v, Mapping):
-            flat.update(flatten(v, path + "/"))
-        else:
-            flat[path] = v
-    return flat
-
-
-def validate_shapes(params: Mapping[str, Any], expected: Mapping[str, Any], what: str = "") -> None:
-    """Checks a converted tree has exactly the expected paths and shapes.
-
-    Args:
-      params: converted params (nested dict of arrays).
-      expected: nested dict of arrays or `jax.ShapeDtypeStruct`s (e.g. `jax.eval_shape(init)`).
-      what: model name for the error message.
-
-    Raises:
-      CheckpointMismatchError: naming missing / unexpected params and shape mismatches, with the
-        hint that the config variant may not match the checkpoint.
-    """
-    got, want = flatten(params), flatten(expected)
-    missing = sorted(set(want) - set(got))
-    unexpected = sorted(set(got) - set(want))
-    bad = [
-        f"{k}: checkpoint {tuple(np.shape(got[k]))} vs model {tuple(want[k].shape)}"
-        for k in sorted(set(got) & set(want))
-        if tuple(np.shape(got[k])) != tuple(want[k].shape)
-    ]
-    if missing or unexpected or bad:
-        parts = [f"converted weights do not fit {what or 'the model'} (is the variant right?)"]
-        if missing:
-            parts.append(f"missing params ({len(missing)}): {_fmt(missing)}")
-        if unexpected:
-            parts.append(f"unexpected params ({len(unexpected)}): {_fmt(unexpected)}")
-        if bad:
-            parts.append(f"shape mismatches ({len(bad)}): {_fmt(bad, 10)}")
-        raise CheckpointMismatchError("; ".join(parts))
-
+from skills.encoders.rules import (
+    Rule,
+    StateDict,
+    apply_rules,
+    conv_t,
+    dense_rules,
+    fused_chunk,
+    layernorm_rules,
+    linear_t,
+    squeeze_leading,
+)
 
 # ----------------------------------------------------------------------------------------- CLIP
-
-
-def _ln(src: str, dst: tuple[str, ...]) -> list[Rule]:
-    return [Rule(f"{src}.weight", (*dst, "scale")), Rule(f"{src}.bias", (*dst, "bias"))]
-
-
-def _dense(src: str, dst: tuple[str, ...]) -> list[Rule]:
-    return [Rule(f"{src}.weight", (*dst, "kernel"), linear_t), Rule(f"{src}.bias", (*dst, "bias"))]
 
 
 def _openai_tower(prefix: str, dst: tuple[str, ...], layers: int) -> list[Rule]:
@@ -193,19 +41,19 @@ def _openai_tower(prefix: str, dst: tuple[str, ...], layers: int) -> list[Rule]:
     for i in range(layers):
         s = f"{prefix}resblocks.{i}."
         d = (*dst, "transformer", f"blocks_{i}")
-        rules += _ln(s + "ln_1", (*d, "ln1")) + _ln(s + "ln_2", (*d, "ln2"))
+        rules += layernorm_rules(s + "ln_1", (*d, "ln1")) + layernorm_rules(s + "ln_2", (*d, "ln2"))
         for j, name in enumerate(("q", "k", "v")):
             rules.append(
                 Rule(
                     s + "attn.in_proj_weight",
                     (*d, "attn", name, "kernel"),
-                    _chunk(j, then=linear_t),
+                    fused_chunk(j, then=linear_t),
                 )
             )
-            rules.append(Rule(s + "attn.in_proj_bias", (*d, "attn", name, "bias"), _chunk(j)))
-        rules += _dense(s + "attn.out_proj", (*d, "attn", "out"))
-        rules += _dense(s + "mlp.c_fc", (*d, "mlp", "fc1"))
-        rules += _dense(s + "mlp.c_proj", (*d, "mlp", "fc2"))
+            rules.append(Rule(s + "attn.in_proj_bias", (*d, "attn", name, "bias"), fused_chunk(j)))
+        rules += dense_rules(s + "attn.out_proj", (*d, "attn", "out"))
+        rules += dense_rules(s + "mlp.c_fc", (*d, "mlp", "fc1"))
+        rules += dense_rules(s + "mlp.c_proj", (*d, "mlp", "fc2"))
     return rules
 
 
@@ -217,14 +65,14 @@ def clip_openai_rules(vision_layers: int, text_layers: int) -> list[Rule]:
         Rule("visual.conv1.weight", (*v, "conv1", "kernel"), conv_t),
         Rule("visual.class_embedding", (*v, "class_embedding")),
         Rule("visual.positional_embedding", (*v, "positional_embedding")),
-        *_ln("visual.ln_pre", (*v, "ln_pre")),
+        *layernorm_rules("visual.ln_pre", (*v, "ln_pre")),
         *_openai_tower("visual.transformer.", v, vision_layers),
-        *_ln("visual.ln_post", (*v, "ln_post")),
+        *layernorm_rules("visual.ln_post", (*v, "ln_post")),
         Rule("visual.proj", (*v, "proj")),
         Rule("token_embedding.weight", (*t, "token_embedding", "embedding")),
         Rule("positional_embedding", (*t, "positional_embedding")),
         *_openai_tower("transformer.", t, text_layers),
-        *_ln("ln_final", (*t, "ln_final")),
+        *layernorm_rules("ln_final", (*t, "ln_final")),
         Rule("text_projection", (*t, "text_projection")),
         Rule("logit_scale", ("logit_scale",)),
     ]
@@ -241,12 +89,14 @@ def _hf_tower(prefix: str, dst: tuple[str, ...], layers: int) -> list[Rule]:
     for i in range(layers):
         s = f"{prefix}encoder.layers.{i}."
         d = (*dst, "transformer", f"blocks_{i}")
-        rules += _ln(s + "layer_norm1", (*d, "ln1")) + _ln(s + "layer_norm2", (*d, "ln2"))
+        rules += layernorm_rules(s + "layer_norm1", (*d, "ln1")) + layernorm_rules(
+            s + "layer_norm2", (*d, "ln2")
+        )
         for name in ("q", "k", "v"):
-            rules += _dense(s + f"self_attn.{name}_proj", (*d, "attn", name))
-        rules += _dense(s + "self_attn.out_proj", (*d, "attn", "out"))
-        rules += _dense(s + "mlp.fc1", (*d, "mlp", "fc1"))
-        rules += _dense(s + "mlp.fc2", (*d, "mlp", "fc2"))
+            rules += dense_rules(s + f"self_attn.{name}_proj", (*d, "attn", name))
+        rules += dense_rules(s + "self_attn.out_proj", (*d, "attn", "out"))
+        rules += dense_rules(s + "mlp.fc1", (*d, "mlp", "fc1"))
+        rules += dense_rules(s + "mlp.fc2", (*d, "mlp", "fc2"))
     return rules
 
 
@@ -259,14 +109,14 @@ def clip_hf_rules(vision_layers: int, text_layers: int) -> list[Rule]:
         Rule(vm + "embeddings.patch_embedding.weight", (*v, "conv1", "kernel"), conv_t),
         Rule(vm + "embeddings.class_embedding", (*v, "class_embedding")),
         Rule(vm + "embeddings.position_embedding.weight", (*v, "positional_embedding")),
-        *_ln(vm + "pre_layrnorm", (*v, "ln_pre")),  # sic: HF's spelling
+        *layernorm_rules(vm + "pre_layrnorm", (*v, "ln_pre")),  # sic: HF's spelling
         *_hf_tower(vm, v, vision_layers),
-        *_ln(vm + "post_layernorm", (*v, "ln_post")),
+        *layernorm_rules(vm + "post_layernorm", (*v, "ln_post")),
         Rule("visual_projection.weight", (*v, "proj"), linear_t),
         Rule(tm + "embeddings.token_embedding.weight", (*t, "token_embedding", "embedding")),
         Rule(tm + "embeddings.position_embedding.weight", (*t, "positional_embedding")),
         *_hf_tower(tm, t, text_layers),
-        *_ln(tm + "final_layer_norm", (*t, "ln_final")),
+        *layernorm_rules(tm + "final_layer_norm", (*t, "ln_final")),
         Rule("text_projection.weight", (*t, "text_projection"), linear_t),
         Rule("logit_scale", ("logit_scale",)),
     ]
@@ -353,14 +203,16 @@ RESNET_HF_IGNORE = (r".*num_batches_tracked", r"classifier\..*")
 
 def _block_rules_dinov2_hub(i: int) -> list[Rule]:
     s, d = f"blocks.{i}.", ("transformer", f"blocks_{i}")
-    rules = _ln(s + "norm1", (*d, "ln1")) + _ln(s + "norm2", (*d, "ln2"))
+    rules = layernorm_rules(s + "norm1", (*d, "ln1")) + layernorm_rules(s + "norm2", (*d, "ln2"))
     for j, name in enumerate(("q", "k", "v")):
         rules.append(
-            Rule(s + "attn.qkv.weight", (*d, "attn", name, "kernel"), _chunk(j, then=linear_t))
+            Rule(s + "attn.qkv.weight", (*d, "attn", name, "kernel"), fused_chunk(j, then=linear_t))
         )
-        rules.append(Rule(s + "attn.qkv.bias", (*d, "attn", name, "bias"), _chunk(j)))
-    rules += _dense(s + "attn.proj", (*d, "attn", "out"))
-    rules += _dense(s + "mlp.fc1", (*d, "mlp", "fc1")) + _dense(s + "mlp.fc2", (*d, "mlp", "fc2"))
+        rules.append(Rule(s + "attn.qkv.bias", (*d, "attn", name, "bias"), fused_chunk(j)))
+    rules += dense_rules(s + "attn.proj", (*d, "attn", "out"))
+    rules += dense_rules(s + "mlp.fc1", (*d, "mlp", "fc1")) + dense_rules(
+        s + "mlp.fc2", (*d, "mlp", "fc2")
+    )
     rules += [Rule(s + "ls1.gamma", (*d, "ls1")), Rule(s + "ls2.gamma", (*d, "ls2"))]
     return rules
 
@@ -370,9 +222,9 @@ def dinov2_hub_rules(layers: int) -> list[Rule]:
     rules = [
         Rule("patch_embed.proj.weight", ("patch_embed", "kernel"), conv_t),
         Rule("patch_embed.proj.bias", ("patch_embed", "bias")),
-        Rule("cls_token", ("cls_token",), _squeeze_leading),
-        Rule("pos_embed", ("pos_embed",), _squeeze_leading),
-        *_ln("norm", ("norm",)),
+        Rule("cls_token", ("cls_token",), squeeze_leading),
+        Rule("pos_embed", ("pos_embed",), squeeze_leading),
+        *layernorm_rules("norm", ("norm",)),
     ]
     for i in range(layers):
         rules += _block_rules_dinov2_hub(i)
@@ -395,17 +247,19 @@ def dinov2_hf_rules(layers: int) -> list[Rule]:
     rules = [
         Rule("embeddings.patch_embeddings.projection.weight", ("patch_embed", "kernel"), conv_t),
         Rule("embeddings.patch_embeddings.projection.bias", ("patch_embed", "bias")),
-        Rule("embeddings.cls_token", ("cls_token",), _squeeze_leading),
-        Rule("embeddings.position_embeddings", ("pos_embed",), _squeeze_leading),
-        *_ln("layernorm", ("norm",)),
+        Rule("embeddings.cls_token", ("cls_token",), squeeze_leading),
+        Rule("embeddings.position_embeddings", ("pos_embed",), squeeze_leading),
+        *layernorm_rules("layernorm", ("norm",)),
     ]
     for i in range(layers):
         s, d = f"encoder.layer.{i}.", ("transformer", f"blocks_{i}")
-        rules += _ln(s + "norm1", (*d, "ln1")) + _ln(s + "norm2", (*d, "ln2"))
+        rules += layernorm_rules(s + "norm1", (*d, "ln1")) + layernorm_rules(
+            s + "norm2", (*d, "ln2")
+        )
         for src, name in (("query", "q"), ("key", "k"), ("value", "v")):
-            rules += _dense(s + f"attention.attention.{src}", (*d, "attn", name))
-        rules += _dense(s + "attention.output.dense", (*d, "attn", "out"))
-        rules += _dense(s + "mlp.fc1", (*d, "mlp", "fc1")) + _dense(
+            rules += dense_rules(s + f"attention.attention.{src}", (*d, "attn", name))
+        rules += dense_rules(s + "attention.output.dense", (*d, "attn", "out"))
+        rules += dense_rules(s + "mlp.fc1", (*d, "mlp", "fc1")) + dense_rules(
             s + "mlp.fc2", (*d, "mlp", "fc2")
         )
         rules += [
