@@ -1,10 +1,12 @@
 """CLIP-ACT: the WildLMa skill policy (ACT CVAE + image-text cross-attention map + end head).
 
-Modules: `config` (ACTConfig, ACTSpec), `model` (the Flax ACT), `cross_attention` (the cosine
-map), `loss` (L1 + KL + end BCE), `features` (frozen-backbone feature cache), `backbone` (frozen
-encoders + text-embedding cache), `train` (pure train step + loop), `checkpoint` (orbax +
-config/stats JSON), `policy` (jitted inference, deployment runner), `end_signal` (sliding-window
-end detector), `ensemble` (temporal ensembling). Train with `experiments/train_skill.py`.
+Modules: `config` (ACTConfig, ACTSpec), `model` (the Flax ACT), `layers` (its positions,
+attention, encoder and decoder layers), `cross_attention` (the cosine map), `loss` (L1 + KL + end
+BCE), `features` (frozen-backbone feature cache), `backbone` (frozen encoders + text-embedding
+cache), `arrays` (the dataset's frames on one axis, splits, batches), `train` (pure train step +
+loop), `run_log` (metrics.jsonl, tensorboard, loss plot), `checkpoint` (orbax + config/stats JSON),
+`policy` (jitted inference, deployment runner), `end_signal` (sliding-window end detector),
+`ensemble` (temporal ensembling). Train with `experiments/train_skill.py`.
 """
 
 from skills.act.config import ACTConfig, ACTSpec

@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import json
-import math
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -24,13 +22,22 @@ import numpy as np
 import optax
 from flax import struct
 
+# merge shim: `episode_texts`, `make_train_arrays`, `split_episodes` and `TrainArrays` are
+# re-exported for importers outside this change; the lead rewrites them
+from skills.act.arrays import (  # noqa: F401
+    TrainArrays,
+    episode_frames,
+    episode_texts,
+    gather_batch,
+    make_train_arrays,
+    split_episodes,
+)
 from skills.act.checkpoint import CheckpointWriter
 from skills.act.config import ACTConfig, ACTSpec
 from skills.act.loss import ACTBatch, act_eval_loss, act_loss
-from skills.act.model import ACT, PolicyInputs
+from skills.act.model import ACT
+from skills.act.run_log import RunLogger
 from skills.data.chunks import flat_chunk_indices
-from skills.data.episodes import EpisodeData
-from skills.data.normalize import NormStats
 from skills.types import Metrics, Params
 
 
@@ -114,27 +121,6 @@ class TrainState:
     opt_state: Any
 
 
-@struct.dataclass
-class TrainArrays:
-    """All frames of the dataset on one axis, normalised (device- or host-resident).
-
-    Attributes:
-      features: (N, n_cam, h, w, C) float16 backbone maps.
-      state: (N, S) normalised qpos.
-      action: (N, A) normalised actions.
-      end: (N,) float32 end labels.
-      episode: (N,) int32 episode of each frame.
-      text_emb: (E, n_texts, D) per-episode text embeddings, or None.
-    """
-
-    features: Any
-    state: Any
-    action: Any
-    end: Any
-    episode: Any
-    text_emb: Any = None
-
-
 def make_optimizer(cfg: TrainConfig) -> optax.GradientTransformation:
     lr: Any = cfg.lr
     if cfg.warmup_steps:
@@ -143,15 +129,6 @@ def make_optimizer(cfg: TrainConfig) -> optax.GradientTransformation:
         optax.clip_by_global_norm(cfg.grad_clip),
         optax.adamw(lr, weight_decay=cfg.weight_decay),
     )
-
-
-def gather_batch(arrays: TrainArrays, frames, idx, is_pad) -> ACTBatch:
-    """The batch of frames `frames` (B,) with chunk indices `idx` (B, k) (numpy or jax)."""
-    text = None if arrays.text_emb is None else arrays.text_emb[arrays.episode[frames]]
-    inputs = PolicyInputs(
-        state=arrays.state[frames], features=arrays.features[frames], text_emb=text
-    )
-    return ACTBatch(inputs=inputs, actions=arrays.action[idx], is_pad=is_pad, end=arrays.end[idx])
 
 
 def make_train_step(
@@ -210,119 +187,8 @@ def compiled_steps(act_cfg: ACTConfig, spec: ACTSpec, opt_cfg: TrainConfig, gath
     return jax.jit(update, donate_argnums=0), jax.jit(evaluate)
 
 
-# --------------------------------------------------------------------------------------------------
-# Data preparation
-# --------------------------------------------------------------------------------------------------
-
-
-def split_episodes(episodes: Sequence[EpisodeData], val_fraction: float) -> tuple[list, list]:
-    """(train, val) episode indices: split="val" episodes, else the last `val_fraction` of them.
-
-    With a single episode, validation reuses it (the caller reports that).
-    """
-    val = [i for i, e in enumerate(episodes) if e.split == "val"]
-    train = [i for i, e in enumerate(episodes) if e.split != "val"]
-    if val and train:
-        return train, val
-    n = len(episodes)
-    if n == 1:
-        return [0], [0]
-    n_val = min(max(1, math.ceil(val_fraction * n)), n - 1) if val_fraction > 0 else 0
-    idx = list(range(n))
-    return (idx[: n - n_val], idx[n - n_val :]) if n_val else (idx, idx)
-
-
-def episode_texts(episodes: Sequence[EpisodeData], n_texts: int) -> list[tuple[str, ...]]:
-    """Exactly `n_texts` texts per episode: the first ones, the last repeated if there are fewer."""
-    out = []
-    for i, e in enumerate(episodes):
-        if not e.task_texts:
-            raise ValueError(
-                f"episode {i} (task {e.task!r}) has no task_texts; cross-attention needs at least "
-                "one (or train with --no-cross-attention)"
-            )
-        texts = list(e.task_texts[:n_texts])
-        texts += [texts[-1]] * (n_texts - len(texts))
-        out.append(tuple(texts))
-    return out
-
-
-def make_train_arrays(
-    episodes: Sequence[EpisodeData],
-    features: np.ndarray,
-    norm_stats: dict[str, NormStats],
-    text_emb: np.ndarray | None,
-) -> TrainArrays:
-    """Host arrays of the dataset (features may be a memmap; they are not copied here)."""
-    lengths = [e.length for e in episodes]
-    if features.shape[0] != sum(lengths):
-        raise ValueError(f"features have {features.shape[0]} frames, episodes {sum(lengths)}")
-    cat = lambda xs: np.concatenate(xs, axis=0)  # noqa: E731
-    return TrainArrays(
-        features=features,
-        state=norm_stats["state"].normalize(cat([e.qpos for e in episodes])).astype(np.float32),
-        action=norm_stats["action"].normalize(cat([e.action for e in episodes])).astype(np.float32),
-        end=cat([e.end for e in episodes]).astype(np.float32),
-        episode=np.repeat(np.arange(len(episodes), dtype=np.int32), lengths),
-        text_emb=None if text_emb is None else np.asarray(text_emb, np.float32),
-    )
-
-
-# --------------------------------------------------------------------------------------------------
-# The loop
-# --------------------------------------------------------------------------------------------------
-
-
-class RunLogger:
-    """metrics.jsonl + tensorboard + the loss plot of one run folder."""
-
-    def __init__(self, run_dir: Path):
-        from tensorboardX import SummaryWriter
-
-        self.run_dir = run_dir
-        self._jsonl = open(run_dir / "metrics.jsonl", "a")  # noqa: SIM115 (closed in close())
-        self._tb = SummaryWriter(str(run_dir / "tb"))
-
-    def log(self, step: int, metrics: dict[str, float]):
-        row = {"step": int(step), "time": time.time(), **{k: float(v) for k, v in metrics.items()}}
-        self._jsonl.write(json.dumps(row) + "\n")
-        self._jsonl.flush()
-        for k, v in metrics.items():
-            self._tb.add_scalar(k, float(v), int(step))
-
-    def close(self):
-        self._jsonl.close()
-        self._tb.close()
-        plot_losses(self.run_dir / "metrics.jsonl", self.run_dir / "loss.png")
-
-
-def plot_losses(metrics_path: Path, out: Path) -> None:
-    """PNG of train/val losses from a metrics.jsonl."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    rows = [json.loads(line) for line in open(metrics_path) if line.strip()]
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for key in ("train/loss", "train/l1", "train/kl", "train/end_bce", "val/l1", "val/end_bce"):
-        pts = [(r["step"], r[key]) for r in rows if key in r]
-        if pts:
-            ax.plot(
-                *zip(*pts, strict=True), label=key, marker="." if key.startswith("val") else None
-            )
-    ax.set_xlabel("step")
-    ax.set_yscale("log")
-    ax.legend()
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(out, dpi=100)
-    plt.close(fig)
-
-
 def _val_frames(lengths: Sequence[int], val_eps: Sequence[int], n: int, batch: int) -> np.ndarray:
-    offsets = np.concatenate([[0], np.cumsum(lengths)[:-1]])
-    pool = np.concatenate([offsets[e] + np.arange(lengths[e]) for e in val_eps])
+    pool = episode_frames(lengths, val_eps)
     n = max(batch, (min(n, len(pool)) // batch) * batch)
     return pool[np.linspace(0, len(pool) - 1, n).round().astype(np.int64)]
 
@@ -392,8 +258,7 @@ def fit(
         def evaluate(params, frames, idx, pad):
             return jit_eval(params, gather_batch(arrays, frames, idx, pad))
 
-    offsets = np.concatenate([[0], np.cumsum(lengths)[:-1]])
-    train_pool = np.concatenate([offsets[e] + np.arange(lengths[e]) for e in train_eps])
+    train_pool = episode_frames(lengths, train_eps)
     val_frames = _val_frames(lengths, val_eps, cfg.val_frames, cfg.batch_size)
     base_key = jax.random.key(cfg.seed)
     writer = CheckpointWriter(run_dir / "checkpoints", meta, max_to_keep=cfg.keep_checkpoints)

@@ -11,8 +11,9 @@ import pytest
 
 from skills.act.config import ACTConfig, ACTSpec
 from skills.act.cross_attention import cross_attention_map
+from skills.act.layers import sinusoidal_2d
 from skills.act.loss import ACTBatch, act_eval_loss, act_loss
-from skills.act.model import PolicyInputs, dummy_inputs, init_act, make_act, sinusoidal_2d
+from skills.act.model import PolicyInputs, dummy_inputs, init_act, make_act
 
 SPEC = ACTSpec(state_dim=5, action_dim=3, feature_dim=16, grid=(2, 3), text_dim=16)
 

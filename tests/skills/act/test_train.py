@@ -11,20 +11,12 @@ import numpy as np
 import pytest
 
 from skills.act import checkpoint as ckpt_lib
+from skills.act.arrays import episode_texts, make_train_arrays, split_episodes
 from skills.act.backbone import load_backbone
 from skills.act.config import ACTConfig, ACTSpec
 from skills.act.features import build_feature_cache, cache_key
 from skills.act.model import init_act, make_act
-from skills.act.train import (
-    TrainConfig,
-    _optimizer_key,
-    compiled_steps,
-    episode_texts,
-    fit,
-    make_optimizer,
-    make_train_arrays,
-    split_episodes,
-)
+from skills.act.train import TrainConfig, _optimizer_key, compiled_steps, fit, make_optimizer
 from skills.data.dataset import load_dataset
 from skills.data.normalize import dataset_norm_stats
 from skills.data.synthetic import write_synthetic_dataset

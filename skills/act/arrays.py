@@ -1,0 +1,108 @@
+"""Training arrays: every frame of the dataset on one axis, the train / val split, and batches.
+
+The trainer gathers each batch from these arrays (on device when they fit, see
+`TrainConfig.device_features_max_gb`), so no per-step host-to-device copy of features happens.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from flax import struct
+
+from skills.act.loss import ACTBatch
+from skills.act.model import PolicyInputs
+from skills.data.episodes import EpisodeData
+from skills.data.normalize import NormStats
+
+
+@struct.dataclass
+class TrainArrays:
+    """All frames of the dataset on one axis, normalised (device- or host-resident).
+
+    Attributes:
+      features: (N, n_cam, h, w, C) float16 backbone maps.
+      state: (N, S) normalised qpos.
+      action: (N, A) normalised actions.
+      end: (N,) float32 end labels.
+      episode: (N,) int32 episode of each frame.
+      text_emb: (E, n_texts, D) per-episode text embeddings, or None.
+    """
+
+    features: Any
+    state: Any
+    action: Any
+    end: Any
+    episode: Any
+    text_emb: Any = None
+
+
+def gather_batch(arrays: TrainArrays, frames, idx, is_pad) -> ACTBatch:
+    """The batch of frames `frames` (B,) with chunk indices `idx` (B, k) (numpy or jax)."""
+    text = None if arrays.text_emb is None else arrays.text_emb[arrays.episode[frames]]
+    inputs = PolicyInputs(
+        state=arrays.state[frames], features=arrays.features[frames], text_emb=text
+    )
+    return ACTBatch(inputs=inputs, actions=arrays.action[idx], is_pad=is_pad, end=arrays.end[idx])
+
+
+def split_episodes(episodes: Sequence[EpisodeData], val_fraction: float) -> tuple[list, list]:
+    """(train, val) episode indices: split="val" episodes, else the last `val_fraction` of them.
+
+    With a single episode, validation reuses it (the caller reports that).
+    """
+    val = [i for i, e in enumerate(episodes) if e.split == "val"]
+    train = [i for i, e in enumerate(episodes) if e.split != "val"]
+    if val and train:
+        return train, val
+    n = len(episodes)
+    if n == 1:
+        return [0], [0]
+    n_val = min(max(1, math.ceil(val_fraction * n)), n - 1) if val_fraction > 0 else 0
+    idx = list(range(n))
+    return (idx[: n - n_val], idx[n - n_val :]) if n_val else (idx, idx)
+
+
+def episode_texts(episodes: Sequence[EpisodeData], n_texts: int) -> list[tuple[str, ...]]:
+    """Exactly `n_texts` texts per episode: the first ones, the last repeated if there are fewer."""
+    out = []
+    for i, e in enumerate(episodes):
+        if not e.task_texts:
+            raise ValueError(
+                f"episode {i} (task {e.task!r}) has no task_texts; cross-attention needs at least "
+                "one (or train with --no-cross-attention)"
+            )
+        texts = list(e.task_texts[:n_texts])
+        texts += [texts[-1]] * (n_texts - len(texts))
+        out.append(tuple(texts))
+    return out
+
+
+def make_train_arrays(
+    episodes: Sequence[EpisodeData],
+    features: np.ndarray,
+    norm_stats: dict[str, NormStats],
+    text_emb: np.ndarray | None,
+) -> TrainArrays:
+    """Host arrays of the dataset (features may be a memmap; they are not copied here)."""
+    lengths = [e.length for e in episodes]
+    if features.shape[0] != sum(lengths):
+        raise ValueError(f"features have {features.shape[0]} frames, episodes {sum(lengths)}")
+    cat = lambda xs: np.concatenate(xs, axis=0)  # noqa: E731
+    return TrainArrays(
+        features=features,
+        state=norm_stats["state"].normalize(cat([e.qpos for e in episodes])).astype(np.float32),
+        action=norm_stats["action"].normalize(cat([e.action for e in episodes])).astype(np.float32),
+        end=cat([e.end for e in episodes]).astype(np.float32),
+        episode=np.repeat(np.arange(len(episodes), dtype=np.int32), lengths),
+        text_emb=None if text_emb is None else np.asarray(text_emb, np.float32),
+    )
+
+
+def episode_frames(lengths: Sequence[int], eps: Sequence[int]) -> np.ndarray:
+    """Global frame indices (on the concatenated axis) of the episodes `eps`."""
+    offsets = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+    return np.concatenate([offsets[e] + np.arange(lengths[e]) for e in eps])
