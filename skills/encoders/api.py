@@ -189,7 +189,7 @@ class ImageEncoder:
 
         For CLIP the tree is `{"visual", "text", "logit_scale"}`, shared with `ClipTextEncoder`.
         Deterministic in `key` (typed or raw). XLA:CPU compiles the threefry generator slowly
-        (~1-2 s per distinct shape here), so `key` is mapped once to an RBG key and the whole
+        (once per distinct shape), so `key` is mapped once to an RBG key and the whole
         init runs as one jitted program. RBG bits are backend-specific: a key gives the same
         params on one platform, not necessarily on CPU and GPU alike, so the fingerprint of a
         random init is not portable across platforms (that of loaded weights is).
