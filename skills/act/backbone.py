@@ -1,8 +1,9 @@
 """The frozen backbone of a skill: encoder objects, their params, and a per-text embedding cache.
 
 The params are never trained. They come from a converted pretrained file (`weights`) or, where
-no weights exist (tests, benchmarks, machines without the files), from a seeded random init; either way their
-fingerprint goes into the feature-cache key and the checkpoint, and a policy refuses other weights.
+no weights exist (tests, benchmarks, machines without the files), from a seeded random init;
+either way their fingerprint goes into the feature-cache key and the checkpoint, and a policy
+refuses other weights.
 """
 
 from __future__ import annotations

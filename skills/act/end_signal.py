@@ -1,8 +1,9 @@
 """The 'end' signal at deployment: a sliding-window detector over the end head's probabilities.
 
-The end head is trained on labels marking each demo's last n frames (`skills.data.episodes.end_labels`).
-At deployment the skill stops once the end probability exceeds tau for `window` consecutive
-predictions; any prediction at or below tau resets the count, so one spike never stops a skill.
+The end head is trained on labels marking each demo's last n frames
+(`skills.data.episodes.end_labels`). At deployment the skill stops once the end probability exceeds
+tau for `window` consecutive predictions; any prediction at or below tau resets the count, so one
+spike never stops a skill.
 `end_detector_step` is the pure (jit/scan-able) form; `EndDetector` wraps it for a Python loop.
 """
 

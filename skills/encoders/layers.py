@@ -301,7 +301,7 @@ class Transformer(nn.Module):
 
 
 def patch_embedding(width: int, patch: int, *, use_bias: bool, dtype: Any) -> nn.Conv:
-    """The ViT patchifier: a `patch` x `patch` convolution with stride `patch`, to `width` channels."""
+    """The ViT patchifier: a `patch` x `patch` convolution of stride `patch` to `width` channels."""
     return nn.Conv(
         width,
         (patch, patch),
