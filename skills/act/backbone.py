@@ -1,21 +1,24 @@
 """The frozen backbone of a skill: encoder objects, their params, and a per-text embedding cache.
 
 The params are never trained. They come from a converted pretrained file (`weights`) or, where
-no weights exist (tests, benchmarks, these machines), from a seeded random init; either way their
-fingerprint goes into the feature-cache key and the checkpoint, and a policy refuses other weights.
+no weights exist (tests, benchmarks, machines without the files), from a seeded random init;
+either way their fingerprint goes into the feature-cache key and the checkpoint, and a policy
+refuses other weights.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import functools
-from collections.abc import Sequence
+import os
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import jax
 import numpy as np
 
+from skills.act.features import FeatureCache, build_feature_cache
 from skills.encoders import (
     EncoderConfig,
     load_pretrained,
@@ -54,6 +57,26 @@ class Backbone:
 
     def encoder_json(self) -> dict[str, Any]:
         return dataclasses.asdict(self.cfg)
+
+    def feature_cache(
+        self,
+        episode_files: Sequence[str | os.PathLike],
+        *,
+        cameras: Sequence[str],
+        cache_root: str | os.PathLike,
+        progress: Callable[[int, int], None] | None = None,
+    ) -> tuple[FeatureCache, bool]:
+        """`build_feature_cache` of these episodes under this backbone: (cache, built)."""
+        return build_feature_cache(
+            episode_files,
+            encoder=self.encoder,
+            enc_params=self.params,
+            encoder_cfg=self.encoder_json(),
+            fingerprint=self.fingerprint,
+            cameras=cameras,
+            cache_root=cache_root,
+            progress=progress,
+        )
 
     def text_embeddings(self, texts: Sequence[str]) -> np.ndarray:
         """(N, D) CLIP text embeddings, computed once per distinct text.

@@ -2,9 +2,10 @@
 
 The backbone never trains, so its (h, w, C) map of each camera frame is computed once and stored
 as float16 under `<cache_root>/<key>/`, where the key hashes the backbone, variant, image size,
-the weights' fingerprint, the cameras and the dataset's fingerprint (`skills.data.
-dataset_fingerprint`). Training then only touches the policy. A cache folder is built under a
-temporary name and renamed into place when complete, so an interrupted build is never read.
+the weights' fingerprint, the cameras and the dataset's fingerprint
+(`skills.data.dataset.dataset_fingerprint`). Training then only touches the policy. A cache folder
+is built under a temporary name and renamed into place when complete, so an interrupted build is
+never read.
 
 Layout: `features.npy` (N, n_cam, h, w, C) float16 over all frames of all episodes in order, and
 `meta.json` (the key's parts, episode file names and lengths).
@@ -26,7 +27,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from skills.data import EpisodeFormatError, dataset_fingerprint, read_episode
+from skills.data.dataset import dataset_fingerprint
+from skills.data.episodes import EpisodeFormatError, read_episode
 
 CACHE_VERSION = 1
 

@@ -11,21 +11,15 @@ import numpy as np
 import pytest
 
 from skills.act import checkpoint as ckpt_lib
+from skills.act.arrays import episode_texts, make_train_arrays, split_episodes
 from skills.act.backbone import load_backbone
 from skills.act.config import ACTConfig, ACTSpec
 from skills.act.features import build_feature_cache, cache_key
 from skills.act.model import init_act, make_act
-from skills.act.train import (
-    TrainConfig,
-    _optimizer_key,
-    compiled_steps,
-    episode_texts,
-    fit,
-    make_optimizer,
-    make_train_arrays,
-    split_episodes,
-)
-from skills.data import dataset_norm_stats, load_dataset, write_synthetic_dataset
+from skills.act.train import TrainConfig, _optimizer_key, compiled_steps, fit, make_optimizer
+from skills.data.dataset import load_dataset
+from skills.data.normalize import dataset_norm_stats
+from skills.data.synthetic import write_synthetic_dataset
 from skills.encoders import EncoderConfig
 
 
@@ -77,7 +71,7 @@ def test_feature_cache_key_and_reuse(smoke_run):
         assert other[0] != base
     # The cached map of a frame equals the backbone on that frame.
     from skills.act.features import jitted_feature_fn
-    from skills.data import read_episode
+    from skills.data.episodes import read_episode
 
     ep = read_episode(ds.paths[1])
     frame = np.asarray(
@@ -95,14 +89,8 @@ def test_overfit_and_checkpoint_round_trip(smoke_run, tmp_path):
     ds = load_dataset(data_dir, images=False)
     episodes = list(ds.episodes)
     backbone = load_backbone(cfg.encoder_config, seed=cfg.backbone_seed)
-    cache, _ = build_feature_cache(
-        ds.paths,
-        encoder=backbone.encoder,
-        enc_params=backbone.params,
-        encoder_cfg=backbone.encoder_json(),
-        fingerprint=backbone.fingerprint,
-        cameras=("head", "wrist"),
-        cache_root=tmp_path / "cache",
+    cache, _ = backbone.feature_cache(
+        ds.paths, cameras=("head", "wrist"), cache_root=tmp_path / "cache"
     )
     act_cfg = cfg.act_config  # the smoke policy: its train step is already compiled
     spec = ACTSpec(state_dim=6, action_dim=11, feature_dim=32, grid=(4, 4), text_dim=32)
@@ -189,7 +177,7 @@ def test_resume(smoke_run, tmp_path, train_skill):
 
 
 def test_split_and_texts():
-    from skills.data import make_synthetic_episode
+    from skills.data.synthetic import make_synthetic_episode
 
     eps = [make_synthetic_episode(i, length=12, image_hw=(8, 8)) for i in range(5)]
     assert split_episodes(eps, 0.2) == ([0, 1, 2, 3], [4])
