@@ -1,0 +1,268 @@
+"""The artifact manifest: typed, frozen records of everything a deploy-time caller must know.
+
+`manifest.json` is the one file a reader in any language needs to call an artifact: what was
+exported (function blobs, their inputs and outputs with a symbolic batch dim), from which build
+(git commit, config hash, jax/jaxlib, serialization and calling-convention versions, platforms),
+for which robot (joint names in policy order, the Unitree SDK motor order and the index map
+between them, default pose, action scale, limits, gains, control dt), with which cameras and
+action chunking. Parsing is strict: every field is type-checked against these dataclasses and a
+bad value raises `ArtifactError` naming the file and the dotted field path, so a broken artifact
+fails at load and never at the first control tick.
+
+Exporter ABI (what `write_artifact` requires of every exported function): it is exported as
+`f(params, inputs) -> outputs`, three flat dicts of arrays keyed by name. `params` are the
+weights (stored as `<function>.safetensors`, passed as arguments so the StableHLO stays small),
+`inputs` and `outputs` are named tensors; names with the prefix `carry/` are recurrent state
+that a deploy loop feeds from outputs back into inputs (the WBC's observation history).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import types
+import typing
+from typing import Any, Literal
+
+SCHEMA_VERSION = 1
+MANIFEST_FILE = "manifest.json"
+CARRY_PREFIX = "carry/"
+
+Dim = int | str  # a symbolic dim ("B") is a string
+
+
+class ArtifactError(ValueError):
+    """A bad artifact: names the file and the field (dotted path) that is wrong."""
+
+    def __init__(self, file: str, field: str, message: str):
+        self.file, self.field = file, field
+        super().__init__(f"{file}: {field}: {message}")
+
+
+@dataclasses.dataclass(frozen=True)
+class TensorSpec:
+    """One named input or output: shape entries are ints or symbol names (a batch dim)."""
+
+    name: str
+    shape: tuple[Dim, ...]
+    dtype: str
+
+
+@dataclasses.dataclass(frozen=True)
+class FunctionSpec:
+    """One exported function: its blob, weights and golden files and its named signature."""
+
+    blob: str  # serialized jax.export.Exported
+    weights: str  # safetensors of the `params` argument
+    golden: str  # npz of golden inputs ("in/<name>") and outputs ("out/<name>")
+    params: tuple[TensorSpec, ...]
+    inputs: tuple[TensorSpec, ...]
+    outputs: tuple[TensorSpec, ...]
+    golden_atol: float = 1e-5
+    golden_rtol: float = 1e-5
+
+
+@dataclasses.dataclass(frozen=True)
+class BuildInfo:
+    """Where the artifact came from and which jax can run it."""
+
+    git_commit: str
+    config_hash: str  # sha256 of the canonical JSON of the training config
+    jax_version: str
+    jaxlib_version: str
+    # [min, max) of jax versions that may load the blobs: jax.export promises backward
+    # compatibility (newer jax reads older blobs) for a window, not forward compatibility.
+    jax_window: tuple[str, str]
+    serialization_version: int  # jax.export flatbuffer schema the blobs were written with
+    calling_convention_version: int
+    platforms: tuple[str, ...]
+
+
+@dataclasses.dataclass(frozen=True)
+class RobotSpec:
+    """The robot a policy was trained for, in policy joint order unless a name says SDK.
+
+    `sdk_joints` are our joint names in the Unitree SDK motor order (B1 `FR_0..RL_2`, then Z1
+    `joint1..6`), `sdk_motors` the SDK's names for them; `policy_to_sdk[i]` is the policy index of
+    SDK motor i, so `sdk_vector = policy_vector[policy_to_sdk]`.
+    """
+
+    policy_joints: tuple[str, ...]
+    sdk_joints: tuple[str, ...]
+    sdk_motors: tuple[str, ...]
+    policy_to_sdk: tuple[int, ...]
+    default_pose: tuple[float, ...]
+    action_scale: tuple[float, ...]
+    q_min: tuple[float, ...]
+    q_max: tuple[float, ...]
+    dq_max: tuple[float, ...]
+    tau_max: tuple[float, ...]
+    kp: tuple[float, ...]
+    kd: tuple[float, ...]
+    control_dt: float
+
+
+@dataclasses.dataclass(frozen=True)
+class CameraSpec:
+    """One camera input: image = (uint8 / 255 - mean) / std, channels RGB, (H, W, 3)."""
+
+    name: str
+    height: int
+    width: int
+    mean: tuple[float, float, float]
+    std: tuple[float, float, float]
+
+
+@dataclasses.dataclass(frozen=True)
+class ChunkSpec:
+    """ACT-style action chunking of a skill and its end signal."""
+
+    chunk_size: int
+    action_steps: int  # actions executed per chunk query
+    ensemble_coeff: float  # temporal ensembling weight exp(-coeff * i); 0 = uniform
+    end_threshold: float  # the skill ends when the end probability >= threshold ...
+    end_consecutive: int  # ... on this many consecutive queries
+
+
+@dataclasses.dataclass(frozen=True)
+class Manifest:
+    """The whole of `manifest.json`."""
+
+    schema_version: int
+    kind: Literal["wbc", "skill", "test"]
+    name: str
+    entry: str  # the function `Artifact.__call__` runs
+    build: BuildInfo
+    functions: dict[str, FunctionSpec]
+    files: dict[str, str]  # every file of the artifact but the manifest -> sha256 hex
+    robot: RobotSpec | None = None
+    cameras: tuple[CameraSpec, ...] = ()
+    chunking: ChunkSpec | None = None
+
+
+def to_json(manifest: Manifest) -> str:
+    return json.dumps(dataclasses.asdict(manifest), indent=2, sort_keys=True) + "\n"
+
+
+def from_json(text: str, file: str = MANIFEST_FILE) -> Manifest:
+    """Parse and type-check a manifest; every error names `file` and the field path."""
+    try:
+        raw = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise ArtifactError(file, "<root>", f"not JSON ({e})") from None
+    if not isinstance(raw, dict):
+        raise ArtifactError(file, "<root>", "must be a JSON object")
+    version = raw.get("schema_version")
+    if version != SCHEMA_VERSION:
+        raise ArtifactError(
+            file,
+            "schema_version",
+            f"unknown schema {version!r}; this runtime reads {SCHEMA_VERSION}",
+        )
+    manifest = _parse(Manifest, raw, file, "")
+    _check_consistency(manifest, file)
+    return manifest
+
+
+def _parse(tp: Any, value: Any, file: str, path: str) -> Any:
+    """Convert JSON `value` to type `tp`, raising ArtifactError at `path` on any mismatch."""
+    where = path or "<root>"
+    origin = typing.get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise ArtifactError(file, where, f"expected an object, got {type(value).__name__}")
+        hints = typing.get_type_hints(tp)
+        fields = {f.name: f for f in dataclasses.fields(tp)}
+        unknown = sorted(set(value) - set(fields))
+        if unknown:
+            raise ArtifactError(file, f"{path}.{unknown[0]}".lstrip("."), "unknown field")
+        kwargs = {}
+        for name, f in fields.items():
+            sub = f"{path}.{name}".lstrip(".")
+            if name not in value:
+                if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+                    raise ArtifactError(file, sub, "missing")
+                continue
+            kwargs[name] = _parse(hints[name], value[name], file, sub)
+        return tp(**kwargs)
+    if origin in (typing.Union, types.UnionType):
+        options = [a for a in typing.get_args(tp) if a is not type(None)]
+        if len(options) < len(typing.get_args(tp)):  # Optional: keep the inner field's error
+            return None if value is None else _parse(options[0], value, file, path)
+        for option in options:
+            try:
+                return _parse(option, value, file, path)
+            except ArtifactError:
+                continue
+        raise ArtifactError(file, where, f"{value!r} is none of {tp}")
+    if origin is Literal:
+        if value not in typing.get_args(tp):
+            raise ArtifactError(file, where, f"{value!r} not one of {typing.get_args(tp)}")
+        return value
+    if origin is tuple:
+        if not isinstance(value, list):
+            raise ArtifactError(file, where, f"expected a list, got {type(value).__name__}")
+        args = typing.get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_parse(args[0], v, file, f"{path}[{i}]") for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise ArtifactError(file, where, f"expected {len(args)} entries, got {len(value)}")
+        return tuple(
+            _parse(a, v, file, f"{path}[{i}]")
+            for i, (a, v) in enumerate(zip(args, value, strict=True))
+        )
+    if origin is dict:
+        if not isinstance(value, dict):
+            raise ArtifactError(file, where, f"expected an object, got {type(value).__name__}")
+        _, vt = typing.get_args(tp)
+        return {k: _parse(vt, v, file, f"{path}.{k}") for k, v in value.items()}
+    if tp is type(None):
+        if value is not None:
+            raise ArtifactError(file, where, f"expected null, got {value!r}")
+        return None
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ArtifactError(file, where, f"expected a number, got {value!r}")
+        return float(value)
+    if tp in (int, str, bool):
+        if not isinstance(value, tp) or (tp is int and isinstance(value, bool)):
+            raise ArtifactError(file, where, f"expected {tp.__name__}, got {value!r}")
+        return value
+    raise TypeError(f"manifest parser has no rule for {tp}")  # a bug in this module
+
+
+def _check_consistency(m: Manifest, file: str) -> None:
+    """Cross-field rules that types alone cannot state."""
+    if m.entry not in m.functions:
+        raise ArtifactError(file, "entry", f"{m.entry!r} is not in functions {sorted(m.functions)}")
+    for fname, fn in m.functions.items():
+        for role in ("blob", "weights", "golden"):
+            ref = getattr(fn, role)
+            if ref not in m.files:
+                raise ArtifactError(file, f"functions.{fname}.{role}", f"{ref!r} not in files")
+    if m.robot is not None:
+        check_robot(m.robot, file)
+    if m.chunking is not None and not 0 < m.chunking.action_steps <= m.chunking.chunk_size:
+        raise ArtifactError(file, "chunking.action_steps", "must be in [1, chunk_size]")
+
+
+def check_robot(r: RobotSpec, file: str = MANIFEST_FILE) -> None:
+    """The index map must follow from the names, and every per-joint list must have one entry
+    per policy joint: a reordered SDK list with a stale map would drive the wrong motors."""
+    n = len(r.policy_joints)
+    if sorted(r.sdk_joints) != sorted(r.policy_joints):
+        raise ArtifactError(file, "robot.sdk_joints", "must be a permutation of policy_joints")
+    if len(r.sdk_motors) != len(r.sdk_joints):
+        raise ArtifactError(file, "robot.sdk_motors", "needs one SDK name per sdk_joints entry")
+    expected = tuple(r.policy_joints.index(name) for name in r.sdk_joints)
+    if r.policy_to_sdk != expected:
+        raise ArtifactError(
+            file, "robot.policy_to_sdk", f"{r.policy_to_sdk} does not follow from the names"
+        )
+    for name in ("default_pose", "action_scale", "q_min", "q_max", "dq_max", "tau_max", "kp", "kd"):
+        if len(getattr(r, name)) != n:
+            raise ArtifactError(file, f"robot.{name}", f"needs {n} entries (one per policy joint)")
+    if any(lo >= hi for lo, hi in zip(r.q_min, r.q_max, strict=True)):
+        raise ArtifactError(file, "robot.q_min", "must be below q_max for every joint")
+    if r.control_dt <= 0:
+        raise ArtifactError(file, "robot.control_dt", "must be > 0")
