@@ -1,0 +1,256 @@
+"""Safety: the deploy state machine and the rules that stand between a policy and the motors.
+
+States follow unitree_rl_lab's FSM: PASSIVE (zero torque) -> STAND_UP (interpolate from the
+measured pose to the default pose over `stand_up_seconds`) -> POLICY -> DAMPING (kp = 0, kd > 0:
+the robot sinks slowly instead of collapsing or thrashing). Rules, each a pure function here:
+
+- e-stop from any state -> DAMPING; DAMPING -> PASSIVE only on an operator reset with the joints
+  nearly still.
+- stale robot state (older than `max_state_age`) -> DAMPING on the first tick that sees it, so
+  within one control period of crossing the limit.
+- tilt beyond `max_tilt` (walk-these-ways' tilt stop), a joint over `overspeed` x its speed limit,
+  or a non-finite state -> DAMPING.
+- a non-finite policy output -> DAMPING (never clamped into something that looks valid).
+- targets are clamped to a maximum step per tick (LeRobot's `max_relative_target`), to the torque
+  the PD law may ask for at the measured state (|kp (q* - q) + kd (dq* - dq) + tau| <= tau_max),
+  and to the joint range; dq targets to the speed limits and feed-forward torque to the effort.
+- a stale high-level command -> its twist fields zeroed, everything else held at the last fresh
+  value (`gate_command`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+from collections.abc import Mapping
+
+import numpy as np
+
+from runtime.manifest import RobotSpec
+from runtime.robot_io import JointCommand, RobotState
+
+
+class Mode(enum.IntEnum):
+    PASSIVE = 0
+    STAND_UP = 1
+    POLICY = 2
+    DAMPING = 3
+
+
+@dataclasses.dataclass(frozen=True)
+class SafetyConfig:
+    """Limits in policy joint order (from the artifact's `RobotSpec`) and the rule thresholds."""
+
+    q_min: tuple[float, ...]
+    q_max: tuple[float, ...]
+    dq_max: tuple[float, ...]
+    tau_max: tuple[float, ...]
+    default_pose: tuple[float, ...]
+    stand_kp: tuple[float, ...]
+    stand_kd: tuple[float, ...]
+    damping_kd: tuple[float, ...]
+    control_dt: float = 0.02
+    stand_up_seconds: float = 2.0
+    max_target_step: float = 0.1  # rad per tick (5 rad/s at 50 Hz)
+    max_state_age: float = 0.03  # s: 1.5 periods at 50 Hz, 15 missed packets at 500 Hz
+    max_command_age: float = 0.25  # s without a fresh high-level command -> zero twist / hold
+    max_tilt: float = 1.0  # rad between trunk z and world z
+    overspeed: float = 1.2  # measured |dq| above overspeed * dq_max -> damping
+    reset_speed: float = 0.2  # rad/s: all joints slower than this to leave DAMPING
+    zero_on_stale: tuple[str, ...] = ("twist",)  # command fields zeroed when stale; others hold
+
+    def __post_init__(self):
+        n = len(self.q_min)
+        for f in (
+            "q_max",
+            "dq_max",
+            "tau_max",
+            "default_pose",
+            "stand_kp",
+            "stand_kd",
+            "damping_kd",
+        ):
+            if len(getattr(self, f)) != n:
+                raise ValueError(f"SafetyConfig.{f} needs {n} entries, got {len(getattr(self, f))}")
+        if self.max_target_step <= 0 or self.stand_up_seconds <= 0 or self.max_state_age <= 0:
+            raise ValueError("SafetyConfig: max_target_step, stand_up_seconds, max_state_age > 0")
+
+    @classmethod
+    def for_robot(cls, spec: RobotSpec, **overrides) -> SafetyConfig:
+        """Limits, pose and gains of an artifact; stand-up and damping use its trained gains."""
+        return cls(
+            q_min=spec.q_min, q_max=spec.q_max, dq_max=spec.dq_max, tau_max=spec.tau_max,
+            default_pose=spec.default_pose, stand_kp=spec.kp, stand_kd=spec.kd,
+            damping_kd=spec.kd, control_dt=spec.control_dt, **overrides,
+        )  # fmt: skip
+
+
+@dataclasses.dataclass(frozen=True)
+class Operator:
+    """One tick of operator input (keyboard, joystick, a test)."""
+
+    estop: bool = False
+    stand_up: bool = False
+    start_policy: bool = False
+    reset: bool = False
+
+
+@dataclasses.dataclass(frozen=True)
+class PolicyOutput:
+    """What a policy asks for, policy joint order."""
+
+    q: np.ndarray  # (18,) joint targets
+    kp: np.ndarray
+    kd: np.ndarray
+    gripper: float
+    dq: np.ndarray | None = None  # default zeros
+    tau: np.ndarray | None = None  # default zeros
+
+
+@dataclasses.dataclass(frozen=True)
+class SafetyState:
+    mode: Mode
+    since: float  # clock time the mode was entered
+    start_pose: np.ndarray  # measured pose when STAND_UP began
+    last_q: np.ndarray  # the last commanded target (the step limit's reference)
+    reason: str = ""  # why the last DAMPING was entered
+
+
+def initial_state(n: int, now: float) -> SafetyState:
+    return SafetyState(Mode.PASSIVE, now, np.zeros(n), np.full(n, np.nan))
+
+
+def tilt(quat: np.ndarray) -> float:
+    """Angle [rad] between the trunk's z axis and world z, from a (w, x, y, z) quaternion."""
+    _, x, y, _ = np.asarray(quat, dtype=float) / np.linalg.norm(quat)
+    return float(np.arccos(np.clip(1.0 - 2.0 * (x * x + y * y), -1.0, 1.0)))
+
+
+def state_fault(cfg: SafetyConfig, rs: RobotState, now: float) -> str | None:
+    """Why the robot state forbids anything but damping, or None."""
+    age = now - rs.stamp
+    if age > cfg.max_state_age:
+        return f"stale robot state ({age * 1e3:.1f} ms old > {cfg.max_state_age * 1e3:.1f} ms)"
+    arrays = (rs.joint_pos, rs.joint_vel, rs.base_quat, rs.base_gyro)
+    if not all(np.all(np.isfinite(a)) for a in arrays):
+        return "non-finite robot state"
+    if (angle := tilt(rs.base_quat)) > cfg.max_tilt:
+        return f"tilt {angle:.2f} rad > {cfg.max_tilt:.2f}"
+    over = np.abs(rs.joint_vel) > cfg.overspeed * np.asarray(cfg.dq_max)
+    if np.any(over):
+        return (
+            f"joint {int(np.argmax(over))} over speed ({rs.joint_vel[np.argmax(over)]:.1f} rad/s)"
+        )
+    return None
+
+
+def policy_fault(out: PolicyOutput) -> str | None:
+    arrays = [out.q, out.kp, out.kd, np.atleast_1d(out.gripper)]
+    arrays += [a for a in (out.dq, out.tau) if a is not None]
+    if not all(np.all(np.isfinite(np.asarray(a, dtype=float))) for a in arrays):
+        return "non-finite policy output"
+    if np.any(np.asarray(out.kp) < 0) or np.any(np.asarray(out.kd) < 0):
+        return "negative policy gains"
+    return None
+
+
+def update_mode(
+    cfg: SafetyConfig, st: SafetyState, rs: RobotState, now: float, op: Operator
+) -> SafetyState:
+    """Transitions from operator input and robot-state faults (before the policy runs)."""
+
+    def to(mode: Mode, reason: str = "", **kw) -> SafetyState:
+        return dataclasses.replace(st, mode=mode, since=now, reason=reason or st.reason, **kw)
+
+    if op.estop:
+        return st if st.mode == Mode.DAMPING else to(Mode.DAMPING, "e-stop")
+    fault = state_fault(cfg, rs, now)
+    if st.mode in (Mode.STAND_UP, Mode.POLICY) and fault is not None:
+        return to(Mode.DAMPING, fault)
+    if st.mode == Mode.PASSIVE and op.stand_up and fault is None:
+        return to(Mode.STAND_UP, start_pose=np.array(rs.joint_pos, dtype=float))
+    if st.mode == Mode.STAND_UP and op.start_policy and stand_progress(cfg, st, now) >= 1.0:
+        return to(Mode.POLICY)
+    if st.mode == Mode.DAMPING and op.reset and now - rs.stamp <= cfg.max_state_age:
+        if np.all(np.abs(rs.joint_vel) < cfg.reset_speed):
+            return to(Mode.PASSIVE)
+    return st
+
+
+def stand_progress(cfg: SafetyConfig, st: SafetyState, now: float) -> float:
+    return float(np.clip((now - st.since) / cfg.stand_up_seconds, 0.0, 1.0))
+
+
+def clamp_target(
+    cfg: SafetyConfig, q: np.ndarray, last_q: np.ndarray, rs: RobotState,
+    kp: np.ndarray, kd: np.ndarray, dq: np.ndarray, tau: np.ndarray,
+) -> np.ndarray:  # fmt: skip
+    """Step limit, then the PD torque window at the measured state, then the joint range."""
+    q = np.asarray(q, dtype=float)
+    if np.all(np.isfinite(last_q)):
+        q = np.clip(q, last_q - cfg.max_target_step, last_q + cfg.max_target_step)
+    tau_max = np.asarray(cfg.tau_max)
+    rest = kd * (dq - rs.joint_vel) + tau  # torque the PD law adds besides kp (q* - q)
+    stiff = kp > 1e-9
+    safe_kp = np.where(stiff, kp, 1.0)
+    lo = np.where(stiff, rs.joint_pos + (-tau_max - rest) / safe_kp, -np.inf)
+    hi = np.where(stiff, rs.joint_pos + (tau_max - rest) / safe_kp, np.inf)
+    q = np.clip(q, np.minimum(lo, hi), np.maximum(lo, hi))
+    return np.clip(q, cfg.q_min, cfg.q_max)
+
+
+def command(
+    cfg: SafetyConfig, st: SafetyState, rs: RobotState, now: float, out: PolicyOutput | None
+) -> tuple[SafetyState, JointCommand]:
+    """The motor command for the current mode; a bad policy output switches to DAMPING.
+
+    Args:
+      out: the policy's output; used (and required) only in POLICY mode.
+    """
+    n = len(cfg.q_min)
+    zeros = np.zeros(n)
+    if st.mode == Mode.POLICY:
+        if out is None:
+            raise ValueError("POLICY mode needs a policy output")
+        fault = policy_fault(out)
+        if fault is not None:
+            st = dataclasses.replace(st, mode=Mode.DAMPING, since=now, reason=fault)
+    if st.mode == Mode.PASSIVE:
+        cmd = JointCommand(rs.joint_pos.copy(), zeros, zeros, zeros, zeros, rs.gripper_pos)
+    elif st.mode == Mode.DAMPING:
+        cmd = JointCommand(rs.joint_pos.copy(), zeros, zeros, np.asarray(cfg.damping_kd, float),
+                           zeros, rs.gripper_pos)  # fmt: skip
+    elif st.mode == Mode.STAND_UP:
+        s = stand_progress(cfg, st, now)
+        target = st.start_pose + s * (np.asarray(cfg.default_pose) - st.start_pose)
+        kp, kd = np.asarray(cfg.stand_kp, float), np.asarray(cfg.stand_kd, float)
+        q = clamp_target(cfg, target, st.last_q, rs, kp, kd, zeros, zeros)
+        cmd = JointCommand(q, zeros, kp, kd, zeros, rs.gripper_pos)
+    else:
+        assert out is not None
+        dq_max, tau_max = np.asarray(cfg.dq_max), np.asarray(cfg.tau_max)
+        dq = np.clip(zeros if out.dq is None else out.dq, -dq_max, dq_max)
+        tau = np.clip(zeros if out.tau is None else out.tau, -tau_max, tau_max)
+        kp, kd = np.asarray(out.kp, float), np.asarray(out.kd, float)
+        q = clamp_target(cfg, out.q, st.last_q, rs, kp, kd, dq, tau)
+        cmd = JointCommand(q, dq, kp, kd, tau, float(out.gripper))
+    last_q = cmd.q if st.mode in (Mode.STAND_UP, Mode.POLICY) else rs.joint_pos.copy()
+    return dataclasses.replace(st, last_q=np.asarray(last_q, dtype=float)), cmd
+
+
+def gate_command(
+    cfg: SafetyConfig,
+    cmd: Mapping[str, np.ndarray],
+    stamp: float,
+    now: float,
+    last_fresh: Mapping[str, np.ndarray],
+) -> tuple[dict[str, np.ndarray], bool]:
+    """The high-level command to use: `cmd` if fresh, else twist zeroed and the rest held.
+
+    Returns:
+      (command, stale).
+    """
+    if now - stamp <= cfg.max_command_age:
+        return dict(cmd), False
+    held = {k: np.zeros_like(v) if k in cfg.zero_on_stale else v for k, v in last_fresh.items()}
+    return held, True
