@@ -1,0 +1,1 @@
+"""Robot drivers behind `runtime.robot_io.Driver`: C MuJoCo sim and the Unitree UDP stubs."""

@@ -1,0 +1,145 @@
+"""The control loop: fixed-rate ticks of observe -> safety -> policy -> safety -> send -> step.
+
+Scheduling is deadline based: tick k is due at `start + k * control_dt` on the shared clock, so
+compute time never accumulates into drift (a `sleep(dt)` loop runs slow by its own compute).
+A tick that finishes after the next deadline is a miss; the loop then skips to the first future
+deadline instead of bursting to catch up, because stale back-to-back commands help no robot.
+Latency (wake to command sent) and wake jitter are logged per tick with p50/p99.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Mapping
+from typing import Protocol
+
+import numpy as np
+
+from runtime.clock import Clock
+from runtime.robot_io import Driver, JointCommand, RobotState
+from runtime.safety import (
+    Mode,
+    Operator,
+    PolicyOutput,
+    SafetyConfig,
+    command,
+    gate_command,
+    initial_state,
+    update_mode,
+)
+
+Command = Mapping[str, np.ndarray]
+CommandSource = Callable[[], tuple[Command, float]]  # -> (high-level command, its clock stamp)
+OperatorSource = Callable[[int, float], Operator]  # (tick, now) -> operator input
+
+
+class Policy(Protocol):
+    def reset(self) -> None:
+        """Called on every entry into POLICY mode (recurrent state starts afresh)."""
+        ...
+
+    def __call__(self, state: RobotState, cmd: Command) -> PolicyOutput: ...
+
+
+@dataclasses.dataclass
+class LoopLog:
+    """Per-tick timing and what safety did; `p50`/`p99` of latency in seconds."""
+
+    latency: list[float] = dataclasses.field(default_factory=list)  # wake -> sent
+    jitter: list[float] = dataclasses.field(default_factory=list)  # wake - deadline
+    modes: list[Mode] = dataclasses.field(default_factory=list)
+    commands: list[JointCommand] = dataclasses.field(default_factory=list)
+    stale_commands: int = 0
+    misses: int = 0
+    reasons: list[str] = dataclasses.field(default_factory=list)  # each entry into DAMPING
+
+    def percentile(self, q: float, of: str = "latency") -> float:
+        values = getattr(self, of)
+        return float(np.percentile(values, q)) if values else float("nan")
+
+    @property
+    def p50(self) -> float:
+        return self.percentile(50)
+
+    @property
+    def p99(self) -> float:
+        return self.percentile(99)
+
+
+class ControlLoop:
+    """One robot, one policy, one safety config, one clock.
+
+    Args:
+      operator: tick input (e-stop, stand up, start policy, reset).
+      commands: the high-level command source; `gate_command` replaces a stale one.
+      keep_commands: log every JointCommand (tests, replays); off for long runs.
+    """
+
+    def __init__(
+        self,
+        driver: Driver,
+        policy: Policy,
+        safety: SafetyConfig,
+        clock: Clock,
+        operator: OperatorSource,
+        commands: CommandSource,
+        *,
+        keep_commands: bool = False,
+    ):
+        self.driver, self.policy, self.safety, self.clock = driver, policy, safety, clock
+        self.operator, self.commands, self.keep_commands = operator, commands, keep_commands
+        self.state = initial_state(len(safety.q_min), clock.now())
+        self.log = LoopLog()
+        self._ticks = 0
+        self._last_fresh: Command = {}
+        self._next: float | None = None  # the next tick's deadline
+
+    def tick(self) -> JointCommand:
+        """One control step at the clock's current time."""
+        now = self.clock.now()
+        rs = self.driver.observe()
+        before = self.state.mode
+        self.state = update_mode(self.safety, self.state, rs, now, self.operator(self._ticks, now))
+        out = None
+        if self.state.mode == Mode.POLICY:
+            if before != Mode.POLICY:
+                self.policy.reset()
+            cmd, stamp = self.commands()
+            if now - stamp <= self.safety.max_command_age:
+                self._last_fresh = cmd
+            used, stale = gate_command(self.safety, cmd, stamp, now, self._last_fresh or cmd)
+            self.log.stale_commands += int(stale)
+            out = self.policy(rs, used)
+        self.state, joint_cmd = command(self.safety, self.state, rs, now, out)
+        self.driver.send(joint_cmd)
+        if self.state.mode == Mode.DAMPING and before != Mode.DAMPING:
+            self.log.reasons.append(self.state.reason)
+        self.log.modes.append(self.state.mode)
+        if self.keep_commands:
+            self.log.commands.append(joint_cmd)
+        self._ticks += 1
+        return joint_cmd
+
+    def run(self, ticks: int) -> LoopLog:
+        """`ticks` deadline-scheduled control steps (each also advances the driver)."""
+        dt = self.safety.control_dt
+        now = self.clock.now()
+        deadline = now if self._next is None else self._next  # a later run() keeps the grid
+        if deadline < now:
+            deadline += math.ceil((now - deadline) / dt) * dt
+        for _ in range(ticks):
+            self.clock.sleep_until(deadline)
+            wake = self.clock.now()
+            self.tick()
+            sent = self.clock.now()
+            self.driver.step()
+            done = self.clock.now()
+            self.log.latency.append(sent - wake)
+            self.log.jitter.append(wake - deadline)
+            deadline += dt
+            if done > deadline:
+                self.log.misses += 1
+                deadline += math.ceil((done - deadline) / dt) * dt
+        self._next = deadline
+        return self.log
