@@ -10,6 +10,7 @@ an `ArtifactError` naming the file and the field, raised before a robot moves.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import re
 from collections.abc import Mapping
@@ -139,15 +140,10 @@ def write_artifact(
             str(out / f"{fname}.safetensors"),
         )
         g_in, g_out = golden[fname]
-        if jax.default_backend() in exp.platforms:
+        if export.default_export_platform() in exp.platforms:
+            call = functools.partial(exp.call, dict(weights[fname]))
             _check_golden(
-                exp,
-                weights[fname],
-                g_in,
-                g_out,
-                fields.golden_atol,
-                fields.golden_rtol,
-                f"{fname} (at write)",
+                call, g_in, g_out, fields.golden_atol, fields.golden_rtol, f"{fname} (at write)"
             )
         np.savez(
             out / f"{fname}.golden.npz",
@@ -200,8 +196,9 @@ def _serialization_version() -> int:
     return int(serialization._SERIALIZATION_VERSION)
 
 
-def _check_golden(exp, params, g_in, g_out, atol, rtol, where) -> None:
-    got = exp.call(dict(params), dict(g_in))
+def _check_golden(call, g_in, g_out, atol, rtol, where) -> None:
+    """`call(inputs) -> outputs` must reproduce every golden output within (atol, rtol)."""
+    got = call(dict(g_in))
     for name, want in g_out.items():
         if name not in got:
             raise ArtifactError(where, f"golden.out/{name}", "not an output of the function")
@@ -211,17 +208,39 @@ def _check_golden(exp, params, g_in, g_out, atol, rtol, where) -> None:
             raise ArtifactError(where, f"out/{name}", f"golden mismatch (max |err| {err})")
 
 
-class Function:
-    """One loaded exported function, called as `fn(inputs) -> outputs` with its weights bound."""
+def _device(platform: str) -> jax.Device:
+    """The first device of an export platform name ("cpu", "cuda", "rocm", "tpu")."""
+    try:
+        return jax.devices(platform)[0]
+    except RuntimeError:
+        if platform in ("cuda", "rocm"):  # jax may name both backends "gpu"
+            return jax.devices("gpu")[0]
+        raise
 
-    def __init__(self, name: str, spec: FunctionSpec, exp: export.Exported, params: Arrays):
-        self.name, self.spec, self.exported = name, spec, exp
-        self._params = {k: jax.device_put(v) for k, v in params.items()}
+
+class Function:
+    """One loaded exported function, called as `fn(inputs) -> outputs` with its weights bound.
+
+    Weights live on the device once; each call commits its inputs to the same device, so the
+    exported module runs where `load(platform=...)` asked, whatever jax's default backend is.
+    """
+
+    def __init__(
+        self,
+        name: str,
+        spec: FunctionSpec,
+        exp: export.Exported,
+        params: Arrays,
+        device: jax.Device,
+    ):
+        self.name, self.spec, self.exported, self.device = name, spec, exp, device
+        self._params = {k: jax.device_put(v, device) for k, v in params.items()}
         self._call = jax.jit(exp.call)
 
     def __call__(self, inputs: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         check_inputs(self.spec, inputs, f"{self.name} call")
-        out = self._call(self._params, {k: np.asarray(v) for k, v in inputs.items()})
+        args = {k: jax.device_put(np.asarray(v), self.device) for k, v in inputs.items()}
+        out = self._call(self._params, args)
         return {k: np.asarray(v) for k, v in out.items()}
 
 
@@ -272,7 +291,8 @@ def load(
     if not mpath.is_file():
         raise ArtifactError(str(mpath), "<file>", "missing")
     manifest = from_json(mpath.read_text(), str(mpath))
-    _check_build(manifest.build, str(mpath), platform or jax.default_backend())
+    platform = platform or export.default_export_platform()
+    _check_build(manifest.build, str(mpath), platform)
     for name, digest in manifest.files.items():
         path = root / name
         if not path.is_file():
@@ -285,20 +305,14 @@ def load(
         _check_signature(spec, exp, str(mpath), fname)
         params = load_file(str(root / spec.weights))
         _check_params(spec, params, str(root / spec.weights))
-        fn = Function(fname, spec, exp, params)
+        fn = Function(fname, spec, exp, params, _device(platform))
         if check_golden:
             gold = np.load(root / spec.golden)
             g_in = {k[3:]: gold[k] for k in gold.files if k.startswith("in/")}
             g_out = {k[4:]: gold[k] for k in gold.files if k.startswith("out/")}
             check_inputs(spec, g_in, str(root / spec.golden))
             _check_golden(
-                exp,
-                fn._params,
-                g_in,
-                g_out,
-                spec.golden_atol,
-                spec.golden_rtol,
-                str(root / spec.golden),
+                fn, g_in, g_out, spec.golden_atol, spec.golden_rtol, str(root / spec.golden)
             )
         functions[fname] = fn
     return Artifact(root, manifest, functions)

@@ -4,7 +4,9 @@ Scheduling is deadline based: tick k is due at `start + k * control_dt` on the s
 compute time never accumulates into drift (a `sleep(dt)` loop runs slow by its own compute).
 A tick that finishes after the next deadline is a miss; the loop then skips to the first future
 deadline instead of bursting to catch up, because stale back-to-back commands help no robot.
-Latency (wake to command sent) and wake jitter are logged per tick with p50/p99.
+Latency (wake to command sent) and wake jitter are logged per tick with p50/p99. A policy that
+raises sends the robot to DAMPING and the loop keeps commanding it, rather than dying with the
+last target latched in the motors.
 """
 
 from __future__ import annotations
@@ -110,7 +112,13 @@ class ControlLoop:
                 self._last_fresh = cmd
             used, stale = gate_command(self.safety, cmd, stamp, now, self._last_fresh or cmd)
             self.log.stale_commands += int(stale)
-            out = self.policy(rs, used)
+            try:
+                out = self.policy(rs, used)
+            except Exception as e:  # noqa: BLE001 - any policy failure must end in damping
+                reason = f"policy raised {type(e).__name__}: {e}"
+                self.state = dataclasses.replace(
+                    self.state, mode=Mode.DAMPING, since=now, reason=reason
+                )
         self.state, joint_cmd = command(self.safety, self.state, rs, now, out)
         self.driver.send(joint_cmd)
         if self.state.mode == Mode.DAMPING and before != Mode.DAMPING:

@@ -122,6 +122,24 @@ def test_stale_driver_damps_within_one_period(cfg):
     assert "stale" in loop.log.reasons[0] and not driver.sent[first].kp.any()
 
 
+def test_policy_exception_damps_and_the_loop_goes_on(cfg):
+    clock = FakeClock()
+
+    class Crashing(HoldPolicy):
+        def __call__(self, state, cmd):
+            if self.calls == 5:
+                raise FloatingPointError("overflow in the actor")
+            return super().__call__(state, cmd)
+
+    driver = RecordingDriver(clock)
+    loop = ControlLoop(driver, Crashing(), cfg, clock, engage(cfg), fresh_command(clock))
+    log = loop.run(60)
+    assert len(driver.sent) == 60 and log.modes[-1] == Mode.DAMPING
+    assert log.reasons == ["policy raised FloatingPointError: overflow in the actor"]
+    first = log.modes.index(Mode.DAMPING)
+    assert log.modes[first - 1] == Mode.POLICY and not driver.sent[first].kp.any()
+
+
 def test_stale_high_level_command_is_zeroed(cfg):
     clock = FakeClock()
     seen = []
