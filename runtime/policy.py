@@ -20,11 +20,28 @@ from collections.abc import Mapping
 import numpy as np
 
 from runtime.artifact import Artifact
-from runtime.manifest import CARRY_PREFIX, ArtifactError
+from runtime.manifest import CARRY_PREFIX, ArtifactError, CameraSpec
 from runtime.robot_io import POLICY_JOINTS, RobotState, index_map
 from runtime.safety import PolicyOutput
 
 STATE_PREFIX, COMMAND_PREFIX = "state/", "command/"
+
+
+def camera_input(rgb: np.ndarray, cam: CameraSpec) -> np.ndarray:
+    """(H, W, 3) uint8 RGB -> the (1, H, W, 3) float32 image a skill artifact was trained on.
+
+    Raises:
+      ValueError: on a resolution other than the manifest's (resizing at deploy would feed the
+        policy images it never saw; render or crop at the declared size instead).
+    """
+    if rgb.shape != (cam.height, cam.width, 3) or rgb.dtype != np.uint8:
+        raise ValueError(
+            f"camera {cam.name}: expected uint8 ({cam.height}, {cam.width}, 3), got {rgb.dtype} {rgb.shape}"
+        )
+    mean, std = np.asarray(cam.mean, np.float32), np.asarray(cam.std, np.float32)
+    return ((rgb.astype(np.float32) / 255.0 - mean) / std)[None]
+
+
 REQUIRED_OUTPUTS = ("joint_target", "kp", "kd", "gripper_target")
 
 

@@ -73,7 +73,10 @@ def default_pose() -> np.ndarray:
 
 
 def robot_spec(
-    kp: tuple[float, ...], kd: tuple[float, ...], control_dt: float, action_scale=None
+    kp: tuple[float, ...],
+    kd: tuple[float, ...],
+    control_dt: float,
+    action_scale: tuple[float, ...] | None = None,
 ) -> RobotSpec:
     """The manifest's robot section for `envs.robot` with the given gains (policy order)."""
     lim = joint_limits()

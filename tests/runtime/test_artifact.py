@@ -11,8 +11,13 @@ from jax import export
 
 import runtime
 from runtime import robot_io
-from runtime.artifact import ArtifactFields, load, write_artifact
-from runtime.manifest import MANIFEST_FILE, ArtifactError, ChunkSpec
+from runtime.artifact import ArtifactFields, config_hash, load, write_artifact
+from runtime.manifest import MANIFEST_FILE, ArtifactError, CameraSpec, ChunkSpec
+
+CONFIG = {"ppo": {"lr": 3e-4, "epochs": 5}, "task": {"ctrl_dt": 0.02}}
+CAMERA = CameraSpec(
+    "head_cam", height=224, width=224, mean=(0.48, 0.46, 0.41), std=(0.27, 0.26, 0.28)
+)
 
 
 def mlp(params, inputs):
@@ -79,8 +84,11 @@ def _fields(**kw):
 @pytest.fixture(scope="module")
 def good(tmp_path_factory):
     d = tmp_path_factory.mktemp("art") / "good"
+    d.mkdir()
+    (d / "vocab.txt").write_text("box\nbin\nshelf\n")  # an extra file the manifest must hash
     w = _weights(jax.random.key(0))
-    write_artifact(d, {"step": _export()}, {"step": w}, _fields(), {"step": _golden(w)})
+    fields = _fields(extra_files=("vocab.txt",), cameras=(CAMERA,), config_hash=config_hash(CONFIG))
+    write_artifact(d, {"step": _export()}, {"step": w}, fields, {"step": _golden(w)})
     return d
 
 
@@ -129,7 +137,11 @@ def test_round_trip_matches_the_jax_function(good):
         and r.sdk_motors[0] == "FR_0"
         and r.sdk_motors[12] == "joint1"
     )
-    assert set(m.files) == {"step.jax", "step.safetensors", "step.golden.npz"}
+    assert set(m.files) == {"step.jax", "step.safetensors", "step.golden.npz", "vocab.txt"}
+    assert m.cameras == (CAMERA,) and m.chunking.chunk_size == 20
+    assert m.build.config_hash == config_hash(
+        {"task": {"ctrl_dt": 0.02}, "ppo": {"epochs": 5, "lr": 3e-4}}
+    )
 
 
 def test_call_rejects_a_wrong_input_shape(good):
@@ -142,13 +154,15 @@ def test_call_rejects_a_wrong_input_shape(good):
         art({"obs": np.zeros((2, 5), np.float32)})
 
 
-@pytest.mark.parametrize("name", [MANIFEST_FILE, "step.jax", "step.safetensors", "step.golden.npz"])
+@pytest.mark.parametrize(
+    "name", [MANIFEST_FILE, "step.jax", "step.safetensors", "step.golden.npz", "vocab.txt"]
+)
 def test_missing_file(copy, name):
     (copy / name).unlink()
     _raises(copy, name, "" if name == MANIFEST_FILE else f"files.{name}")
 
 
-@pytest.mark.parametrize("name", ["step.jax", "step.safetensors", "step.golden.npz"])
+@pytest.mark.parametrize("name", ["step.jax", "step.safetensors", "step.golden.npz", "vocab.txt"])
 def test_sha_mismatch(copy, name):
     with open(copy / name, "ab") as f:
         f.write(b"\0")

@@ -13,8 +13,8 @@ from runtime.artifact import ArtifactFields, load, write_artifact
 from runtime.clock import FakeClock
 from runtime.drivers.sim import MujocoDriver
 from runtime.loop import ControlLoop
-from runtime.manifest import ArtifactError
-from runtime.policy import ArtifactPolicy
+from runtime.manifest import ArtifactError, CameraSpec
+from runtime.policy import ArtifactPolicy, camera_input
 from runtime.safety import Mode, Operator, SafetyConfig
 
 N = len(robot_io.POLICY_JOINTS)
@@ -119,3 +119,13 @@ def test_artifact_policy_stands_the_sim_robot(art):
     log = loop.run(100)
     assert not log.reasons and log.modes[-1] == Mode.POLICY
     assert driver.data.qpos[2] == pytest.approx(0.46, abs=0.03)
+
+
+def test_camera_input_normalises_at_the_declared_resolution():
+    cam = CameraSpec("head_cam", height=4, width=6, mean=(0.5, 0.5, 0.5), std=(0.25, 0.25, 0.5))
+    rgb = np.full((4, 6, 3), 255, np.uint8)
+    x = camera_input(rgb, cam)
+    assert x.shape == (1, 4, 6, 3) and x.dtype == np.float32
+    np.testing.assert_allclose(x[0, 0, 0], [2.0, 2.0, 1.0])
+    with pytest.raises(ValueError, match="head_cam"):
+        camera_input(np.zeros((6, 4, 3), np.uint8), cam)
