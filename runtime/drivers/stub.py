@@ -191,6 +191,19 @@ class UnitreeStubDriver:
             self.close()
             raise ConnectionError(f"no answer from the robot at B1 {b1_addr} / Z1 {z1_addr}")
 
+    @staticmethod
+    def _drain(sock: socket.socket) -> None:
+        """Drop replies that came after their timeout, so each answer pairs with its command."""
+        timeout = sock.gettimeout()
+        sock.setblocking(False)
+        try:
+            for _ in range(64):
+                sock.recv(4096)
+        except BlockingIOError:
+            pass
+        finally:
+            sock.settimeout(timeout)
+
     def _recv(self, sock: socket.socket) -> bytes | None:
         try:
             return sock.recv(4096)
@@ -199,6 +212,7 @@ class UnitreeStubDriver:
             return None
 
     def _z1_exchange(self, packet: bytes) -> None:
+        self._drain(self._z1)
         self._z1.sendto(packet, self._z1_addr)
         if (raw := self._recv(self._z1)) is not None:
             self._arm, self._z1_stamp = wire.unpack_z1_state(raw), self.clock.now()
@@ -210,6 +224,7 @@ class UnitreeStubDriver:
         z1_packet = wire.pack_z1_cmd(arm)
         self._z1_exchange(z1_packet)
         packet = wire.pack_low_cmd(legs)
+        self._drain(self._b1)
         for _ in range(b1_ticks):
             self._b1.sendto(packet, self._b1_addr)
             raw = self._recv(self._b1)

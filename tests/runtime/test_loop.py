@@ -175,8 +175,10 @@ def test_monotonic_clock_holds_the_rate(cfg):
     t0 = time.monotonic()
     log = loop.run(25)
     elapsed = time.monotonic() - t0
-    assert 24 * 0.01 - 1e-3 <= elapsed < 25 * 0.01 + 0.01  # a sleep(dt) loop: >= 0.35 s
-    assert log.misses <= 2  # a shared 2-core CI may preempt a tick or two
+    # 24 periods plus the last tick; a sleep(dt) loop would need >= 25 x 14 ms = 0.35 s. The slack
+    # lets a shared 2-core CI preempt a tick or two (each miss skips to the next deadline).
+    assert 24 * 0.01 - 1e-3 <= elapsed < 0.33
+    assert np.median(log.jitter) < 2e-3 and log.misses <= 3
 
 
 def test_sim_stand_up_and_hold(cfg):

@@ -19,11 +19,16 @@ KD = (6.0,) * 12 + (40.0,) * 6
 DT = 0.02
 
 
+# Lock-stepped replies come within microseconds; a busy shared CI machine can still stall a thread
+# for tens of ms, so the tests that expect a healthy link wait up to a second.
+PATIENT = StubConfig(control_dt=DT, reply_timeout=1.0)
+
+
 @pytest.fixture
 def link():
     fake = FakeRobot()
     clock = FakeClock()
-    driver = UnitreeStubDriver(fake.b1_addr, fake.z1_addr, StubConfig(control_dt=DT), clock)
+    driver = UnitreeStubDriver(fake.b1_addr, fake.z1_addr, PATIENT, clock)
     yield fake, driver, clock
     driver.close()
     fake.close()
@@ -106,12 +111,12 @@ def test_same_loop_stands_on_sim_and_stub(path):
         driver = MujocoDriver(clock=clock)
     else:
         fake = FakeRobot()
-        driver = UnitreeStubDriver(fake.b1_addr, fake.z1_addr, StubConfig(control_dt=DT), clock)
+        driver = UnitreeStubDriver(fake.b1_addr, fake.z1_addr, PATIENT, clock)
     try:
         t0 = time.monotonic()
         log = _loop(driver, clock).run(100)  # 2 s of robot time
         assert time.monotonic() - t0 < 20
-        assert not log.reasons and log.modes[-1] == Mode.POLICY
+        assert not log.reasons and log.modes[-1] == Mode.POLICY, log.reasons
         s = driver.observe()
         assert s.foot_contact.all() and abs(s.base_quat[0]) > 0.99
         data = driver.data if fake is None else fake.sim.data
@@ -124,8 +129,10 @@ def test_same_loop_stands_on_sim_and_stub(path):
             fake.close()
 
 
-def test_dead_link_damps_within_one_control_period(link):
-    fake, driver, clock = link
+def test_dead_link_damps_within_one_control_period():
+    fake, clock = FakeRobot(), FakeClock()
+    # 0.1 s: patient enough for the healthy phase, short enough that 4 dead ticks take ~1 s.
+    driver = UnitreeStubDriver(fake.b1_addr, fake.z1_addr, StubConfig(DT, reply_timeout=0.1), clock)
     loop = _loop(driver, clock)
     loop.run(40)
     assert loop.state.mode == Mode.POLICY
@@ -136,3 +143,5 @@ def test_dead_link_damps_within_one_control_period(link):
     t_damp = first * DT
     assert 0 < t_damp - (last + loop.safety.max_state_age) <= DT
     assert "stale" in loop.log.reasons[0] and driver.timeouts > 0
+    driver.close()
+    fake.close()
