@@ -360,7 +360,10 @@ def _load_blob(path: Path, build: BuildInfo) -> export.Exported:
 
 
 def _check_signature(spec: FunctionSpec, exp: export.Exported, file: str, fname: str) -> None:
-    params, inputs, outputs = _signature(exp)
+    try:
+        params, inputs, outputs = _signature(exp)
+    except ValueError as e:
+        raise ArtifactError(spec.blob, "<blob>", f"not the exporter ABI: {e}") from None
     for role, declared, actual in (
         ("params", spec.params, params),
         ("inputs", spec.inputs, inputs),

@@ -248,6 +248,18 @@ def test_writer_refuses_a_wrong_golden(tmp_path):
         )
 
 
+def test_blob_outside_the_abi(copy):
+    from runtime.artifact import sha256
+
+    one_arg = export.export(jax.jit(lambda x: {"y": x * 2}), platforms=("cpu", "cuda"))(
+        jax.ShapeDtypeStruct((3,), jnp.float32)
+    )
+    (copy / "step.jax").write_bytes(one_arg.serialize())
+    _edit_manifest(copy, lambda m: m["files"].update({"step.jax": sha256(copy / "step.jax")}))
+    err = _raises(copy, "step.jax", "<blob>")
+    assert "ABI" in str(err)
+
+
 def test_garbage_blob(copy):
     from runtime.artifact import sha256
 
