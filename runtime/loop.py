@@ -60,6 +60,20 @@ class LoopLog:
         values = getattr(self, of)
         return float(np.percentile(values, q)) if values else float("nan")
 
+    def summary(self) -> dict[str, float]:
+        """Latency and jitter percentiles [ms], misses and ticks, for logs and benchmarks."""
+        ms = {
+            f"{of}_p{q}_ms": 1e3 * self.percentile(q, of)
+            for of in ("latency", "jitter")
+            for q in (50, 99)
+        }
+        return {
+            **ms,
+            "misses": self.misses,
+            "ticks": len(self.latency),
+            "stale_commands": self.stale_commands,
+        }
+
     @property
     def p50(self) -> float:
         return self.percentile(50)

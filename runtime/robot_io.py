@@ -60,12 +60,11 @@ def joint_limits() -> JointLimits:
     """Limits of `envs.robot`: ranges from the MJCF, efforts from the constants."""
     model = robot.load_model("full")
     rng = np.array([model.jnt_range[model.joint(n).id] for n in POLICY_JOINTS])
-    return JointLimits(
-        q_min=rng[:, 0].copy(),
-        q_max=rng[:, 1].copy(),
-        dq_max=np.array(LEG_VELOCITY + ARM_VELOCITY),
-        tau_max=np.array(robot.LEG_EFFORT + robot.ARM_EFFORT),
-    )
+    arrays = (rng[:, 0], rng[:, 1], np.array(LEG_VELOCITY + ARM_VELOCITY),
+              np.array(robot.LEG_EFFORT + robot.ARM_EFFORT))  # fmt: skip
+    for a in arrays:
+        a.flags.writeable = False  # cached: one caller must not edit another's limits
+    return JointLimits(*arrays)
 
 
 def default_pose() -> np.ndarray:

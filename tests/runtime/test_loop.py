@@ -90,6 +90,8 @@ def test_no_drift_with_compute_time(cfg):
     # Ticks wake exactly on the grid start + k dt, however long each one computed.
     np.testing.assert_allclose(driver.wakes, 100.0 + DT * np.arange(100), atol=1e-9)
     assert log.p50 == pytest.approx(0.007) and log.p99 == pytest.approx(0.007)
+    summary = log.summary()
+    assert summary["latency_p99_ms"] == pytest.approx(7.0) and summary["ticks"] == 100
     assert max(log.jitter) == pytest.approx(0.0, abs=1e-9)
 
 

@@ -240,3 +240,11 @@ def test_stale_high_level_command_zeroes_twist_and_holds_the_rest(cfg):
 def test_config_rejects_mismatched_lengths(cfg):
     with pytest.raises(ValueError, match="stand_kp"):
         dataclasses.replace(cfg, stand_kp=(1.0,))
+
+
+def test_negative_policy_gain_damps(cfg):
+    st, t = in_policy(cfg)
+    kp = np.asarray(KP).copy()
+    kp[5] = -1.0
+    st, cmd = command(cfg, st, rs(t), t, dataclasses.replace(policy_out(), kp=kp))
+    assert st.mode == Mode.DAMPING and "negative" in st.reason and not cmd.kp.any()
