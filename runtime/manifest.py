@@ -115,13 +115,15 @@ class CameraSpec:
 
 @dataclasses.dataclass(frozen=True)
 class ChunkSpec:
-    """ACT-style action chunking of a skill and its end signal."""
+    """ACT-style action chunking of a skill and its end signal (the fields of skills.act's
+    `n_action_steps`, `temporal_ensemble_coeff`, `end_tau` and `end_window`)."""
 
     chunk_size: int
-    action_steps: int  # actions executed per chunk query
-    ensemble_coeff: float  # temporal ensembling weight exp(-coeff * i); 0 = uniform
-    end_threshold: float  # the skill ends when the end probability >= threshold ...
-    end_consecutive: int  # ... on this many consecutive queries
+    action_steps: int  # actions executed per chunk query (1 with temporal ensembling)
+    # ACT's ensembling weights w_i = exp(-coeff * i), i = 0 the oldest prediction; None = off.
+    ensemble_coeff: float | None
+    end_threshold: float  # the skill ends once the end probability > threshold ...
+    end_consecutive: int  # ... on this many consecutive predictions (a lower one resets)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -242,8 +244,13 @@ def _check_consistency(m: Manifest, file: str) -> None:
                 raise ArtifactError(file, f"functions.{fname}.{role}", f"{ref!r} not in files")
     if m.robot is not None:
         check_robot(m.robot, file)
-    if m.chunking is not None and not 0 < m.chunking.action_steps <= m.chunking.chunk_size:
+    c = m.chunking
+    if c is not None and not 0 < c.action_steps <= c.chunk_size:
         raise ArtifactError(file, "chunking.action_steps", "must be in [1, chunk_size]")
+    if c is not None and c.ensemble_coeff is not None and c.action_steps != 1:
+        raise ArtifactError(
+            file, "chunking.ensemble_coeff", "ensembling queries every step: action_steps 1"
+        )
 
 
 def check_robot(r: RobotSpec, file: str = MANIFEST_FILE) -> None:

@@ -71,7 +71,7 @@ def _fields(**kw):
         chunking=ChunkSpec(
             chunk_size=20,
             action_steps=10,
-            ensemble_coeff=0.01,
+            ensemble_coeff=None,
             end_threshold=0.9,
             end_consecutive=3,
         ),
@@ -279,6 +279,7 @@ def test_garbage_blob(copy):
         (lambda m: m.update(entry="nope"), "entry"),
         (lambda m: m.update(colour="red"), "colour"),
         (lambda m: m["chunking"].update(action_steps=50), "chunking.action_steps"),
+        (lambda m: m["chunking"].update(ensemble_coeff=0.01), "chunking.ensemble_coeff"),
         (
             lambda m: m["functions"]["step"]["inputs"][0].update(shape=["B", 1.5]),
             "functions.step.inputs[0].shape[1]",
