@@ -20,13 +20,9 @@ from typing import Any
 
 import numpy as np
 
+from runtime.end_signal import EndDetector
 from skills.interface import RobotInterface, SkillOutcome, SkillRequest, SkillSpec, Status
 from wbc.command import COMMAND_SIZE, Command, CommandLimits
-
-try:  # CLIP-ACT's end detector, when the skills.act package is present
-    from skills.act.end_signal import EndDetector
-except ImportError:  # pragma: no cover - depends on what is installed
-    EndDetector = None
 
 Policy = Callable[[Any, Sequence[str]], tuple[Any, Any]]
 
@@ -79,11 +75,6 @@ class LearnedSkill:
         # end-detector threshold / window and its n_action_steps unless told otherwise.
         pcfg = getattr(policy, "cfg", None)
         if should_stop is None:
-            if EndDetector is None:
-                raise ValueError(
-                    f"learned skill {spec.name!r}: pass should_stop(end_prob) -> bool "
-                    "(skills.act.end_signal.EndDetector is not available)"
-                )
             tau, window = getattr(pcfg, "end_tau", None), getattr(pcfg, "end_window", None)
             det = EndDetector(tau=tau, window=window) if tau and window else EndDetector()
             should_stop = det.update

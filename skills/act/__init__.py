@@ -5,12 +5,11 @@ attention, encoder and decoder layers), `cross_attention` (the cosine map), `los
 BCE), `features` (frozen-backbone feature cache), `backbone` (frozen encoders + text-embedding
 cache), `arrays` (the dataset's frames on one axis, splits, batches), `train` (pure train step +
 loop), `run_log` (metrics.jsonl, tensorboard, loss plot), `checkpoint` (orbax + config/stats JSON),
-`policy` (jitted inference, deployment runner), `end_signal` (sliding-window end detector),
-`ensemble` (temporal ensembling). Train with `experiments/train_skill.py`.
+`policy` (jitted inference, deployment runner; its end detector and temporal ensembling are
+deploy-time logic and live in `runtime.end_signal` / `runtime.ensemble`).
+Train with `experiments/train_skill.py`.
 """
 
 from skills.act.config import ACTConfig, ACTSpec
-from skills.act.end_signal import EndDetector, end_detector_step
-from skills.act.ensemble import TemporalEnsembler
 
-__all__ = ["ACTConfig", "ACTSpec", "EndDetector", "TemporalEnsembler", "end_detector_step"]
+__all__ = ["ACTConfig", "ACTSpec"]

@@ -19,11 +19,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from runtime.end_signal import EndDetector
+from runtime.ensemble import TemporalEnsembler
 from skills.act.backbone import Backbone, backbone_from_meta
 from skills.act.checkpoint import CheckpointError, check_params_match, load_checkpoint
 from skills.act.config import ACTConfig, ACTSpec
-from skills.act.end_signal import EndDetector
-from skills.act.ensemble import TemporalEnsembler
 from skills.act.features import make_feature_fn
 from skills.act.model import PolicyInputs, init_act, make_act
 from skills.data.normalize import NormStats

@@ -7,8 +7,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from skills.act.end_signal import EndDetector, end_detector_step
-from skills.act.ensemble import TemporalEnsembler
+from runtime.end_signal import EndDetector, end_detector_step
+from runtime.ensemble import TemporalEnsembler
 from skills.data.episodes import END_FRAMES, end_labels
 
 
