@@ -24,14 +24,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-from wbc.evaluate import (
-    REACH_ORIENTATIONS,
-    EvalConfig,
-    evaluate_run,
-    markdown_table,
-    result_to_dict,
-    write_report,
-)
+from wbc.eval.grid import REACH_ORIENTATIONS, EvalConfig
+from wbc.eval.report import markdown_table, result_to_dict, write_report
+from wbc.eval.run import evaluate_run
 from wbc.task import MODES
 
 

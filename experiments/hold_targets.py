@@ -27,7 +27,8 @@ import numpy as np
 from envs import robot
 from wbc.command import Command
 from wbc.controller import command_frame, make_controller
-from wbc.evaluate import REACH_ORIENTATIONS, EvalConfig, reach_targets, window_sway
+from wbc.eval.grid import REACH_ORIENTATIONS, EvalConfig, reach_targets
+from wbc.eval.stats import window_sway
 from wbc.task import FALL_HEIGHT, FALL_UPRIGHT, CommandConfig, TaskConfig, WholeBodyEnv
 from wbc.teleop.experts import base_pose, ee_pose, expert_config_for, world_to_command
 from wbc.teleop.transforms import quat_to_mat
