@@ -1,16 +1,45 @@
-"""Rotation helpers on (w, x, y, z) quaternions and rotation matrices, batched over leading axes."""
+"""Rotations: (w, x, y, z) quaternions, rotation matrices, axis-angle and headings, batched over
+leading axes.
+
+Each function is written once for both array libraries: the namespace comes from the inputs
+(`_xp`): a jax array (or tracer) among them selects `jax.numpy`, anything else `numpy`, in float64.
+The MJX envs trace these under jit; host loops over C MuJoCo (teleop, the scripted experts, the
+controllers) call them with numpy arrays and pay no jax dispatch per control step. jax itself is
+never imported here, so `skills.interface` (and the JAX-free planner above it) can use
+`wrap_angle`.
+"""
 
 from __future__ import annotations
 
-import jax
-import jax.numpy as jnp
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+
+Array = Any
+"""A numpy or jax array (or a Python scalar, read as numpy); results share the input's library."""
 
 
-def quat_mul(a: jax.Array, b: jax.Array) -> jax.Array:
+def _xp(*xs: Any) -> ModuleType:
+    """The array namespace of the inputs: the first non-numpy one (jax.numpy), else numpy."""
+    for x in xs:
+        namespace = getattr(x, "__array_namespace__", None)
+        if namespace is not None and (mod := namespace()) is not np:
+            return mod
+    return np
+
+
+def _arr(x: Any, xp: ModuleType) -> Array:
+    # Host math in double precision, as MuJoCo; jax arrays keep their dtype (float32 in the envs).
+    return np.asarray(x, dtype=np.float64) if xp is np else xp.asarray(x)
+
+
+def quat_mul(a: Array, b: Array) -> Array:
     """Hamilton product a * b of (..., 4) quaternions."""
-    aw, ax, ay, az = jnp.moveaxis(a, -1, 0)
-    bw, bx, by, bz = jnp.moveaxis(b, -1, 0)
-    return jnp.stack(
+    xp = _xp(a, b)
+    aw, ax, ay, az = xp.moveaxis(_arr(a, xp), -1, 0)
+    bw, bx, by, bz = xp.moveaxis(_arr(b, xp), -1, 0)
+    return xp.stack(
         [
             aw * bw - ax * bx - ay * by - az * bz,
             aw * bx + ax * bw + ay * bz - az * by,
@@ -21,42 +50,49 @@ def quat_mul(a: jax.Array, b: jax.Array) -> jax.Array:
     )
 
 
-def quat_conj(q: jax.Array) -> jax.Array:
-    return q * jnp.array([1.0, -1.0, -1.0, -1.0])
+def quat_conj(q: Array) -> Array:
+    """(..., 4) conjugate (the inverse of a unit quaternion)."""
+    xp = _xp(q)
+    return _arr(q, xp) * xp.array([1.0, -1.0, -1.0, -1.0])
 
 
-def quat_to_mat(q: jax.Array) -> jax.Array:
+def quat_to_mat(q: Array) -> Array:
     """(..., 4) unit quaternion -> (..., 3, 3) rotation matrix."""
-    w, x, y, z = jnp.moveaxis(q, -1, 0)
-    return jnp.stack(
+    xp = _xp(q)
+    w, x, y, z = xp.moveaxis(_arr(q, xp), -1, 0)
+    return xp.stack(
         [
-            jnp.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-            jnp.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-            jnp.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+            xp.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            xp.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            xp.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
         ],
         axis=-2,
     )
 
 
-def mat_to_quat(m: jax.Array) -> jax.Array:
+def mat_to_quat(m: Array) -> Array:
     """(..., 3, 3) rotation matrix -> (..., 4) unit quaternion with w >= 0 (branch-free, Shepperd)."""
+    xp = _xp(m)
+    m = _arr(m, xp)
     m00, m11, m22 = m[..., 0, 0], m[..., 1, 1], m[..., 2, 2]
-    w = jnp.sqrt(jnp.maximum(0.0, 1 + m00 + m11 + m22)) / 2
-    x = jnp.sqrt(jnp.maximum(0.0, 1 + m00 - m11 - m22)) / 2
-    y = jnp.sqrt(jnp.maximum(0.0, 1 - m00 + m11 - m22)) / 2
-    z = jnp.sqrt(jnp.maximum(0.0, 1 - m00 - m11 + m22)) / 2
-    x = jnp.copysign(x, m[..., 2, 1] - m[..., 1, 2])
-    y = jnp.copysign(y, m[..., 0, 2] - m[..., 2, 0])
-    z = jnp.copysign(z, m[..., 1, 0] - m[..., 0, 1])
-    q = jnp.stack([w, x, y, z], -1)
-    return q / jnp.linalg.norm(q, axis=-1, keepdims=True)
+    w = xp.sqrt(xp.maximum(0.0, 1 + m00 + m11 + m22)) / 2
+    x = xp.sqrt(xp.maximum(0.0, 1 + m00 - m11 - m22)) / 2
+    y = xp.sqrt(xp.maximum(0.0, 1 - m00 + m11 - m22)) / 2
+    z = xp.sqrt(xp.maximum(0.0, 1 - m00 - m11 + m22)) / 2
+    x = xp.copysign(x, m[..., 2, 1] - m[..., 1, 2])
+    y = xp.copysign(y, m[..., 0, 2] - m[..., 2, 0])
+    z = xp.copysign(z, m[..., 1, 0] - m[..., 0, 1])
+    q = xp.stack([w, x, y, z], -1)
+    return q / xp.linalg.norm(q, axis=-1, keepdims=True)
 
 
-def rpy_to_quat(rpy: jax.Array) -> jax.Array:
+def rpy_to_quat(rpy: Array) -> Array:
     """(..., 3) roll, pitch, yaw (extrinsic x-y-z = intrinsic z-y'-x'') -> (..., 4) quaternion."""
+    xp = _xp(rpy)
+    rpy = _arr(rpy, xp)
     r, p, y = rpy[..., 0] / 2, rpy[..., 1] / 2, rpy[..., 2] / 2
-    cr, sr, cp, sp, cy, sy = jnp.cos(r), jnp.sin(r), jnp.cos(p), jnp.sin(p), jnp.cos(y), jnp.sin(y)
-    return jnp.stack(
+    cr, sr, cp, sp, cy, sy = xp.cos(r), xp.sin(r), xp.cos(p), xp.sin(p), xp.cos(y), xp.sin(y)
+    return xp.stack(
         [
             cr * cp * cy + sr * sp * sy,
             sr * cp * cy - cr * sp * sy,
@@ -67,53 +103,96 @@ def rpy_to_quat(rpy: jax.Array) -> jax.Array:
     )
 
 
-def yaw_of(q: jax.Array) -> jax.Array:
-    """Heading angle of (..., 4) quaternions."""
-    w, x, y, z = jnp.moveaxis(q, -1, 0)
-    return jnp.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+def axis_angle_to_mat(axis: Array, angle: Array) -> Array:
+    """Rodrigues: rotation of `angle` (...,) [rad] about `axis` (..., 3), any length -> (..., 3, 3)."""
+    xp = _xp(axis, angle)
+    a = _arr(axis, xp)
+    a = a / xp.linalg.norm(a, axis=-1, keepdims=True)
+    x, y, z = a[..., 0], a[..., 1], a[..., 2]
+    zero = xp.zeros_like(x)
+    k = xp.stack(
+        [xp.stack([zero, -z, y], -1), xp.stack([z, zero, -x], -1), xp.stack([-y, x, zero], -1)],
+        axis=-2,
+    )
+    angle = _arr(angle, xp)[..., None, None]
+    return xp.eye(3) + xp.sin(angle) * k + (1 - xp.cos(angle)) * k @ k
 
 
-def yaw_mat(yaw: jax.Array) -> jax.Array:
+def mat_to_rotvec(m: Array) -> Array:
+    """(..., 3, 3) rotation -> (..., 3) rotation vector (axis * angle, angle in [0, pi])."""
+    xp = _xp(m)
+    q = mat_to_quat(m)
+    # Shortest rotation: the sign of w is fixed >= 0 by mat_to_quat.
+    vec = q[..., 1:]
+    sin_half = xp.linalg.norm(vec, axis=-1, keepdims=True)
+    angle = 2 * xp.arctan2(sin_half, q[..., :1])
+    return xp.where(sin_half > 1e-9, vec / xp.maximum(sin_half, 1e-9) * angle, 2 * vec)
+
+
+def yaw_of(q: Array) -> Array:
+    """Heading angle (...,) [rad] of (..., 4) quaternions."""
+    xp = _xp(q)
+    w, x, y, z = xp.moveaxis(_arr(q, xp), -1, 0)
+    return xp.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def yaw_of_mat(m: Array) -> Array:
+    """Heading (...,) [rad] of (..., 3, 3) rotations in a z-up frame: the angle of the rotated x
+    axis in the xy plane."""
+    xp = _xp(m)
+    m = _arr(m, xp)
+    return xp.arctan2(m[..., 1, 0], m[..., 0, 0])
+
+
+def yaw_mat(yaw: Array) -> Array:
     """(...,) yaw -> (..., 3, 3) rotation about z."""
-    c, s = jnp.cos(yaw), jnp.sin(yaw)
-    zero, one = jnp.zeros_like(yaw), jnp.ones_like(yaw)
-    return jnp.stack(
+    xp = _xp(yaw)
+    yaw = _arr(yaw, xp)
+    c, s = xp.cos(yaw), xp.sin(yaw)
+    zero, one = xp.zeros_like(yaw), xp.ones_like(yaw)
+    return xp.stack(
         [
-            jnp.stack([c, -s, zero], -1),
-            jnp.stack([s, c, zero], -1),
-            jnp.stack([zero, zero, one], -1),
+            xp.stack([c, -s, zero], -1),
+            xp.stack([s, c, zero], -1),
+            xp.stack([zero, zero, one], -1),
         ],
         axis=-2,
     )
 
 
-def rotation_error(r_current: jax.Array, r_target: jax.Array) -> jax.Array:
+def wrap_angle(a: Array) -> Array:
+    """Wrap angles [rad] to [-pi, pi); a Python float stays a Python float."""
+    xp = _xp(a)
+    return (a + xp.pi) % (2.0 * xp.pi) - xp.pi
+
+
+def rotation_error(r_current: Array, r_target: Array) -> Array:
     """Axis-angle vector (..., 3) rotating `r_current` onto `r_target` (world frame), both (..., 3, 3)."""
-    r_err = r_target @ jnp.swapaxes(r_current, -1, -2)
-    q = mat_to_quat(r_err)
-    # Shortest rotation: the sign of w is fixed >= 0 by mat_to_quat.
-    vec = q[..., 1:]
-    sin_half = jnp.linalg.norm(vec, axis=-1, keepdims=True)
-    angle = 2 * jnp.arctan2(sin_half, q[..., :1])
-    return jnp.where(sin_half > 1e-9, vec / jnp.maximum(sin_half, 1e-9) * angle, 2 * vec)
+    xp = _xp(r_current, r_target)
+    r_current, r_target = _arr(r_current, xp), _arr(r_target, xp)
+    return mat_to_rotvec(r_target @ xp.swapaxes(r_current, -1, -2))
 
 
-def rotation_angle(r_a: jax.Array, r_b: jax.Array) -> jax.Array:
-    """Geodesic angle (...,) between rotation matrices [rad]."""
-    cos = (jnp.trace(jnp.swapaxes(r_a, -1, -2) @ r_b, axis1=-2, axis2=-1) - 1) / 2
-    return jnp.arccos(jnp.clip(cos, -1.0, 1.0))
+def rotation_angle(r_a: Array, r_b: Array) -> Array:
+    """Geodesic angle (...,) between rotation matrices [rad], in [0, pi]."""
+    xp = _xp(r_a, r_b)
+    r_a, r_b = _arr(r_a, xp), _arr(r_b, xp)
+    cos = (xp.trace(xp.swapaxes(r_a, -1, -2) @ r_b, axis1=-2, axis2=-1) - 1) / 2
+    return xp.arccos(xp.clip(cos, -1.0, 1.0))
 
 
-def slerp(q0: jax.Array, q1: jax.Array, t: jax.Array) -> jax.Array:
+def slerp(q0: Array, q1: Array, t: Array) -> Array:
     """Spherical interpolation between (..., 4) quaternions; t in [0, 1] broadcast over (...)."""
-    dot = jnp.sum(q0 * q1, axis=-1, keepdims=True)
-    q1 = jnp.where(dot < 0, -q1, q1)
-    dot = jnp.abs(dot)
-    t = jnp.asarray(t)[..., None]
-    theta = jnp.arccos(jnp.clip(dot, -1.0, 1.0))
-    sin_theta = jnp.sin(theta)
+    xp = _xp(q0, q1, t)
+    q0, q1 = _arr(q0, xp), _arr(q1, xp)
+    dot = xp.sum(q0 * q1, axis=-1, keepdims=True)
+    q1 = xp.where(dot < 0, -q1, q1)
+    dot = xp.abs(dot)
+    t = _arr(t, xp)[..., None]
+    theta = xp.arccos(xp.clip(dot, -1.0, 1.0))
+    sin_theta = xp.sin(theta)
     safe = sin_theta > 1e-6
-    w0 = jnp.where(safe, jnp.sin((1 - t) * theta) / jnp.where(safe, sin_theta, 1.0), 1 - t)
-    w1 = jnp.where(safe, jnp.sin(t * theta) / jnp.where(safe, sin_theta, 1.0), t)
+    w0 = xp.where(safe, xp.sin((1 - t) * theta) / xp.where(safe, sin_theta, 1.0), 1 - t)
+    w1 = xp.where(safe, xp.sin(t * theta) / xp.where(safe, sin_theta, 1.0), t)
     q = w0 * q0 + w1 * q1
-    return q / jnp.linalg.norm(q, axis=-1, keepdims=True)
+    return q / xp.linalg.norm(q, axis=-1, keepdims=True)

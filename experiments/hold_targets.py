@@ -25,13 +25,13 @@ import mujoco
 import numpy as np
 
 from envs import robot
+from envs.math import quat_to_mat
 from wbc.command import Command
 from wbc.controller import command_frame, make_controller
 from wbc.eval.grid import REACH_ORIENTATIONS, EvalConfig, reach_targets
 from wbc.eval.stats import window_sway
 from wbc.task import FALL_HEIGHT, FALL_UPRIGHT, CommandConfig, TaskConfig, WholeBodyEnv
 from wbc.teleop.experts import base_pose, ee_pose, expert_config_for, world_to_command
-from wbc.teleop.transforms import quat_to_mat
 
 CONTROL_HZ = 50.0
 

@@ -24,6 +24,8 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
+from envs.math import wrap_angle
+
 if TYPE_CHECKING:
     from wbc.command import Command
 
@@ -59,11 +61,6 @@ class Pose2D:
 
     def as_tuple(self) -> tuple[float, float, float]:
         return (self.x, self.y, self.yaw)
-
-
-def wrap_angle(a: float) -> float:
-    """Wrap an angle [rad] to [-pi, pi)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class Status(enum.Enum):

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from envs import robot
+from envs.math import mat_to_quat
 from wbc.command import Command
 from wbc.controller import DecoupledController, command_frame
 from wbc.task import CommandConfig
-from wbc.teleop.transforms import mat_to_quat
 
 CONTROL_HZ = 50.0
 # A reachable arm pose away from the default (shoulder yawed, elbow opened, wrist turned).

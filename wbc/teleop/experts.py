@@ -20,6 +20,7 @@ import mujoco
 import numpy as np
 
 from envs import robot
+from envs.math import axis_angle_to_mat, mat_to_quat, wrap_angle, yaw_of_mat
 from envs.scenes.base import Scene, SceneVariant, body_pos, held, joint_qpos
 from envs.scenes.button_press import TRAVEL
 from wbc.command import Command
@@ -28,7 +29,6 @@ from wbc.task import CommandConfig
 from wbc.teleop.mapping import TeleopConfig
 from wbc.teleop.shaping import RateLimits
 from wbc.teleop.sources import OperatorNoise, ScriptedSource
-from wbc.teleop.transforms import axis_angle_to_mat, mat_to_quat, wrap_angle, yaw_of
 
 TOP_DOWN = axis_angle_to_mat([0, 1, 0], np.pi / 2)  # gripper x axis pointing down
 FORWARD = np.eye(3)
@@ -194,7 +194,7 @@ def expert_config_for(controller: object) -> ExpertConfig:
 def base_pose(model, data) -> tuple[np.ndarray, float]:
     """Trunk (xy (2,), heading [rad]) in the world."""
     trunk = model.body(robot.TRUNK_BODY).id
-    return data.xpos[trunk][:2].copy(), yaw_of(data.xmat[trunk].reshape(3, 3))
+    return data.xpos[trunk][:2].copy(), yaw_of_mat(data.xmat[trunk].reshape(3, 3))
 
 
 def world_to_command(

@@ -24,10 +24,10 @@ import dataclasses
 
 import numpy as np
 
+from envs.math import mat_to_quat, quat_to_mat, wrap_angle, yaw_of_mat
 from wbc.command import Command, CommandLimits
 from wbc.teleop.hands import MIDDLE_TIP, THUMB_TIP, OperatorFrame, hysteresis, pinch_distance
 from wbc.teleop.shaping import RateLimits, Workspace, clip_twist, make_command, shape_command
-from wbc.teleop.transforms import mat_to_quat, quat_to_mat, wrap_angle, yaw_of
 
 
 def _rot_z(yaw: float) -> np.ndarray:
@@ -231,7 +231,7 @@ def teleop_step(
     dt = 0.0 if state.t is None else frame.t - state.t
     if dt < 0:
         raise ValueError(f"operator frames must be time-ordered: got t={frame.t} after t={state.t}")
-    head_yaw = yaw_of(frame.head[:3, :3]) if cfg.heading_frame else 0.0
+    head_yaw = yaw_of_mat(frame.head[:3, :3]) if cfg.heading_frame else 0.0
     prev = state.command
     upd: dict = {"t": frame.t}
 
@@ -301,7 +301,7 @@ def teleop_step(
             jref = upd.get("joystick_ref", state.joystick_ref)
             jhead = upd.get("joystick_heading", state.joystick_heading)
             R, t = relative_wrist_pose(jref, frame.left_wrist, jhead)
-            twist = joystick_twist(t, wrap_angle(yaw_of(R)), cfg)
+            twist = joystick_twist(t, wrap_angle(yaw_of_mat(R)), cfg)
     upd["joystick_on"] = joy_on
 
     target = make_command(twist, ee_pos, ee_quat, float(gripper_closed))

@@ -11,8 +11,8 @@ import dataclasses
 
 import numpy as np
 
+from envs.math import axis_angle_to_mat, mat_to_quat, quat_to_mat, rotation_error
 from wbc.command import Command, CommandLimits
-from wbc.teleop.transforms import axis_angle_to_mat, mat_to_quat, mat_to_rotvec, quat_to_mat
 
 
 @dataclasses.dataclass(frozen=True)
@@ -93,7 +93,7 @@ def step_towards(prev: np.ndarray, target: np.ndarray, max_step: float) -> np.nd
 def rotate_towards(prev_quat: np.ndarray, target_quat: np.ndarray, max_angle: float) -> np.ndarray:
     """Rotate `prev_quat` towards `target_quat` by at most `max_angle` [rad] (geodesic)."""
     R0, R1 = quat_to_mat(prev_quat), quat_to_mat(target_quat)
-    rv = mat_to_rotvec(R1 @ R0.T)
+    rv = rotation_error(R0, R1)
     angle = np.linalg.norm(rv)
     if angle <= max_angle:
         return mat_to_quat(R1)

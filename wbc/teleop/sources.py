@@ -18,11 +18,11 @@ from typing import Protocol
 
 import numpy as np
 
+from envs.math import axis_angle_to_mat, mat_to_quat, quat_to_mat
 from wbc.command import Command
 from wbc.teleop.mapping import TeleopConfig, TeleopState, init_state, teleop_step
 from wbc.teleop.shaping import make_command, shape_command
 from wbc.teleop.stream import VRStream, load_stream
-from wbc.teleop.transforms import axis_angle_to_mat, mat_to_quat, quat_to_mat
 
 
 class CommandSource(Protocol):

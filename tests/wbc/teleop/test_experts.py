@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from envs import robot
+from envs.math import axis_angle_to_mat, mat_to_quat
 from envs.scenes import make_scene
 from envs.scenes.base import body_pos, place_in_gripper, set_free_pose
 from wbc.controller import DecoupledController
@@ -20,7 +21,6 @@ from wbc.teleop.experts import (
     world_to_command,
 )
 from wbc.teleop.shaping import RateLimits
-from wbc.teleop.transforms import axis_angle_to_mat, mat_to_quat
 
 
 def _reset_scene(task: str, seed: int = 0, split: str = "id"):

@@ -5,6 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from envs.math import axis_angle_to_mat, mat_to_quat, quat_to_mat, rotation_angle
 from wbc.command import CommandLimits
 from wbc.teleop import (
     OperatorFrame,
@@ -19,7 +20,6 @@ from wbc.teleop import (
     synthetic_landmarks,
     teleop_step,
 )
-from wbc.teleop.transforms import axis_angle_to_mat, mat_to_quat, quat_to_mat, rotation_angle
 
 # Rate limits high enough not to interfere where a test checks the mapping itself.
 FAST = RateLimits(ee_speed=1e3, ee_angular_speed=1e3, lin_accel=1e3, yaw_accel=1e3)
@@ -185,8 +185,8 @@ def test_rate_limits_bound_each_step():
         s, frame(0.02, right=big, left=pose(p=(0.6, 0.2, 1.0)), left_pinch=0.01), cfg
     )
     assert np.linalg.norm(np.asarray(c1.ee_pos) - c0.ee_pos) == pytest.approx(0.5 * 0.02, rel=1e-4)
-    dR = quat_to_mat(c1.ee_quat) @ quat_to_mat(c0.ee_quat).T
-    assert rotation_angle(dR) == pytest.approx(1.0 * 0.02, rel=1e-3)
+    angle = rotation_angle(quat_to_mat(c0.ee_quat), quat_to_mat(c1.ee_quat))
+    assert angle == pytest.approx(1.0 * 0.02, rel=1e-3)
     assert c1.base_twist[0] == pytest.approx(1.0 * 0.02, rel=1e-4)
     # Held long enough, the command converges to the target.
     for i in range(2, 200):
