@@ -39,7 +39,8 @@ from envs.render import CameraConfig, CameraRenderer  # noqa: E402
 from envs.scenes import SCENES, make_scene  # noqa: E402
 from skills.data import EpisodeData, read_episode, write_episode  # noqa: E402
 from wbc.controller import demo_arm_residual_gain, make_controller  # noqa: E402
-from wbc.teleop.experts import expert_config_for, make_expert  # noqa: E402
+from wbc.teleop.experts.config import expert_config_for  # noqa: E402
+from wbc.teleop.experts.registry import make_expert  # noqa: E402
 from wbc.teleop.rollout import RolloutConfig, run_episode  # noqa: E402
 
 

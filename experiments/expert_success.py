@@ -20,7 +20,8 @@ from pathlib import Path
 
 from envs.scenes import SCENES, make_scene
 from wbc.controller import demo_arm_residual_gain, make_controller
-from wbc.teleop.experts import expert_config_for, make_expert
+from wbc.teleop.experts.config import expert_config_for
+from wbc.teleop.experts.registry import make_expert
 from wbc.teleop.rollout import RolloutConfig, run_episode
 
 

@@ -31,7 +31,8 @@ from wbc.controller import command_frame, make_controller
 from wbc.eval.grid import REACH_ORIENTATIONS, EvalConfig, reach_targets
 from wbc.eval.stats import window_sway
 from wbc.task import FALL_HEIGHT, FALL_UPRIGHT, CommandConfig, TaskConfig, WholeBodyEnv
-from wbc.teleop.experts import base_pose, ee_pose, expert_config_for, world_to_command
+from wbc.teleop.experts.config import expert_config_for
+from wbc.teleop.experts.poses import base_pose, ee_pose, world_to_command
 
 CONTROL_HZ = 50.0
 

@@ -10,16 +10,10 @@ from envs.math import axis_angle_to_mat, mat_to_quat
 from envs.scenes import make_scene
 from envs.scenes.base import body_pos, place_in_gripper, set_free_pose
 from wbc.controller import DecoupledController
-from wbc.teleop.experts import (
-    BaseHold,
-    ExpertConfig,
-    ShelfExpert,
-    expert_config_for,
-    hand_and_fixed_geoms,
-    hand_on_fixed_surface,
-    make_expert,
-    world_to_command,
-)
+from wbc.teleop.experts.config import BaseHold, ExpertConfig, expert_config_for
+from wbc.teleop.experts.poses import hand_and_fixed_geoms, hand_on_fixed_surface, world_to_command
+from wbc.teleop.experts.registry import make_expert
+from wbc.teleop.experts.shelf import ShelfExpert
 from wbc.teleop.shaping import RateLimits
 
 
@@ -246,7 +240,7 @@ def test_shelf_expert_goes_in_slowly_and_pulls_out_clear_of_the_board():
 
 
 def test_finger_drop_on_hand_made_rotations():
-    from wbc.teleop.experts import FORWARD, finger_drop, top_down
+    from wbc.teleop.experts.poses import FORWARD, finger_drop, top_down
 
     # One finger box 3 cm long along the EE x axis (the approach), 8 mm thick, 12 mm tall,
     # centred on the site: pointing down it reaches 3 cm below; pointing forward, 12 mm.
@@ -260,7 +254,7 @@ def test_finger_drop_on_hand_made_rotations():
 
 @pytest.mark.parametrize("task, seed", [("tabletop_grasp", 1), ("ground_grasp", 0)])
 def test_grasp_target_keeps_the_finger_tips_above_the_support(task, seed):
-    from wbc.teleop.experts import finger_boxes, finger_drop
+    from wbc.teleop.experts.poses import finger_boxes, finger_drop
 
     scene, variant, model, data = _reset_scene(task, seed)
     expert = make_expert(scene, variant, expert_config_for(_Walker()), seed=seed)

@@ -7,7 +7,7 @@ import pytest
 from envs import robot
 from envs.scenes import make_scene
 from wbc.teleop import TeleopConfig, VRStreamSource
-from wbc.teleop.experts import make_expert
+from wbc.teleop.experts.registry import make_expert
 from wbc.teleop.rollout import RolloutConfig, run_episode
 
 ctl = pytest.importorskip("wbc.controller", reason="needs the lead's wbc/controller.py")
