@@ -55,13 +55,9 @@ from envs.base import Observation, ObservationSpec, State
 from envs.wrappers import RandomizationFn, wrap_for_training
 from wbc.networks import NetworkConfig, make_networks
 from wbc.ppo.config import PPOConfig
-from wbc.ppo.train import (
-    init_train_state,
-    make_mesh,
-    make_optimizer,
-    make_train_step,
-    train_state_shardings,
-)
+from wbc.ppo.sharding import make_mesh, train_state_shardings
+from wbc.ppo.state import init_train_state, make_optimizer
+from wbc.ppo.train import make_train_step
 
 GO1 = "Go1JoystickFlatTerrain"
 GO1_MESHES = ("trunk", "hip", "thigh", "thigh_mirror", "calf")

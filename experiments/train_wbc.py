@@ -28,7 +28,8 @@ import tyro  # noqa: E402
 from wbc import report  # noqa: E402
 from wbc.networks import NetworkConfig  # noqa: E402
 from wbc.ppo.config import PPOConfig, config_from_dict  # noqa: E402
-from wbc.ppo.train import make_policy, train  # noqa: E402
+from wbc.ppo.loop import train  # noqa: E402
+from wbc.ppo.train import make_policy  # noqa: E402
 from wbc.task import (  # noqa: E402
     Mode,
     TaskConfig,

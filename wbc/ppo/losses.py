@@ -11,7 +11,7 @@ from flax import struct
 
 from wbc.networks import PPONetworks, gaussian_entropy, gaussian_kl, gaussian_log_prob
 from wbc.ppo.config import PPOConfig
-from wbc.types import Metrics, Params
+from wbc.types import Experience, Metrics, Params
 
 
 def compute_gae(
@@ -108,28 +108,14 @@ def value_loss(
 
 
 @struct.dataclass
-class PPOBatch:
-    """A flat minibatch of experience, each leaf (N, ...).
+class PPOBatch(Experience):
+    """A flat minibatch of experience: the `Experience` fields, each (N, ...), and its GAE targets.
 
     Attributes:
-      obs_actor: (N, actor_size) normalised actor obs.
-      obs_critic: (N, critic_size) normalised critic obs.
-      action: (N, A) sampled actions.
-      log_prob: (N,) behaviour log-probabilities.
-      action_mean: (N, A) behaviour Gaussian mean.
-      action_log_std: (N, A) behaviour Gaussian log-std.
-      value: (N,) behaviour values.
       advantage: (N,) GAE advantages.
       returns: (N,) GAE returns.
     """
 
-    obs_actor: jax.Array
-    obs_critic: jax.Array
-    action: jax.Array
-    log_prob: jax.Array
-    action_mean: jax.Array
-    action_log_std: jax.Array
-    value: jax.Array
     advantage: jax.Array
     returns: jax.Array
 

@@ -20,7 +20,7 @@ SCRIPT = textwrap.dedent(
     from envs.toy import PointMass, damping_randomization
     from wbc.ppo.config import PPOConfig
     from wbc.checkpoint import Checkpointer
-    from wbc.ppo.train import train
+    from wbc.ppo.loop import train
 
     run_dir = sys.argv[1]
     env = PointMass()

@@ -15,11 +15,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import wbc.ppo.train as ppo_train
+import wbc.ppo.loop as ppo_loop
 from envs.toy import PointMass
 from wbc.checkpoint import load_policy, read_config
 from wbc.ppo.config import PPOConfig
-from wbc.ppo.train import NonFiniteError, make_policy, train
+from wbc.ppo.loop import NonFiniteError, train
+from wbc.ppo.train import make_policy
 
 ITERS = 30
 
@@ -46,7 +47,7 @@ def env():
 def smoke_run(env, tmp_path_factory):
     run_dir = tmp_path_factory.mktemp("ppo") / "run"
     traced = []
-    make_train_step = ppo_train.make_train_step
+    make_train_step = ppo_loop.make_train_step
 
     def make_counted(*args, **kwargs):
         step = make_train_step(*args, **kwargs)
@@ -56,7 +57,7 @@ def smoke_run(env, tmp_path_factory):
 
     seen = []
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(ppo_train, "make_train_step", make_counted)
+        mp.setattr(ppo_loop, "make_train_step", make_counted)
         result = train(
             smoke_cfg(),
             env,
@@ -217,15 +218,3 @@ def test_nan_guard_stops_and_keeps_last_good_checkpoint(tmp_path):
     pc = load_policy(run_dir)
     assert pc.step == 2
     assert all(np.isfinite(x).all() for x in jax.tree.leaves(pc.params))
-
-
-def test_logger_writes_jsonl_tensorboard_and_progress(tmp_path):
-    logger = ppo_train._Logger(tmp_path, total_steps=2048, start_steps=0, progress=True)
-    logger.log(
-        1, 1024, {"train/loss": 0.5, "train/env_steps_per_s": 1e4, "train/episode_return": 3.0}
-    )
-    logger.log(2, 2048, {"train/loss": 0.25, "train/env_steps_per_s": 2e4})
-    logger.close()
-    rows = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines()]
-    assert [r["env_steps"] for r in rows] == [1024, 2048] and rows[1]["train/loss"] == 0.25
-    assert any((tmp_path / "tb").iterdir())
