@@ -32,8 +32,6 @@ _ACTIVATIONS: dict[str, Callable[[jax.Array], jax.Array]] = {
     "gelu": nn.gelu,
 }
 
-_he_init = nn.initializers.variance_scaling(2.0, "fan_in", "truncated_normal")
-
 
 @dataclasses.dataclass(frozen=True)
 class NetworkConfig:
@@ -91,8 +89,8 @@ class MLP(nn.Module):
       layer_norm: LayerNorm after each hidden Dense.
       out_scale: std multiplier of the output layer's LeCun init (small for policy means).
 
-    Hidden layers use He (fan-in, truncated normal) init; orthogonal init would need a QR
-    decomposition per layer, which is slow to compile on CPU and buys nothing measurable here.
+    Hidden layers use orthogonal init with gain sqrt(2) (rsl_rl's); the output layer a LeCun
+    (fan-in, truncated normal) init scaled by `out_scale`.
     """
 
     hidden: Sequence[int] = (256, 256)

@@ -31,9 +31,8 @@ from wbc.task import Mode, TaskConfig, WBCInfo, WholeBodyEnv
 Policy = Callable[[jax.Array], jax.Array]
 """Deterministic `obs_actor (B, actor_size) -> action (B, A)`."""
 
-# Envs per jitted call on CPU. jax 0.10.2's CPU runtime (2-core machine) deadlocks -- every thread
-# parked on a futex, no CPU used, forever -- executing our MJX env vmapped over >= 128 envs
-# (bench_env.py --num-envs 128 hangs after compiling; 64 runs); chunks of 64 avoid it.
+# Envs per jitted call on CPU: jax 0.10.2's CPU runtime deadlocks (every thread parked on a futex,
+# no CPU used) executing our MJX env vmapped over >= 128 envs; chunks of 64 avoid it.
 CPU_CHUNK = 64
 
 

@@ -99,6 +99,51 @@ def setup_training(
     return TrainSetup(train_env, nets, opt, init_fn, abstract, shardings)
 
 
+def _restored_state(ckpt: Checkpointer, step: int, setup: TrainSetup) -> TrainState:
+    """The train state of checkpoint `step`, placed on `setup.shardings`."""
+    target = jax.tree.map(
+        lambda s, sh: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=sh),
+        setup.abstract,
+        setup.shardings,
+    )
+    learner, env_state, _ = ckpt.restore_state(
+        step, target.replace(env_state=None), target.env_state
+    )
+    if env_state is None:  # dropped to move the run between machines: fresh resets
+        print(
+            f"resume: checkpoint {step} has no env state; the {setup.env.num_envs} envs start "
+            "from fresh resets (params, optimiser, normaliser and RNG are restored)",
+            flush=True,
+        )
+        env_state = jax.jit(setup.env.reset, out_shardings=setup.shardings.env_state)(
+            jax.random.fold_in(learner.key, step)
+        )
+    return learner.replace(env_state=env_state)
+
+
+def _fresh_state(
+    setup: TrainSetup,
+    key: jax.Array,
+    init_from: str | Path | None,
+    run_dir: Path,
+    full_config: dict[str, Any],
+) -> TrainState:
+    """A new run's state (warm-started from `init_from`'s policy if given); writes `config.json`
+    once the checkpoint is known to fit."""
+    opt, shardings = setup.opt, setup.shardings
+    init = None if init_from is None else load_policy(init_from)
+    if init is not None:  # check the fit (shapes only) before anything is written
+        jax.eval_shape(lambda s: warm_start(s, init, opt), setup.abstract)
+    write_config(run_dir, full_config)
+    state = jax.jit(setup.init, out_shardings=shardings)(key)
+    if init is not None:
+        state = jax.jit(
+            lambda s: warm_start(s, init, opt), out_shardings=shardings, donate_argnums=0
+        )(state)
+        print(f"init: params and normaliser of {init_from} (iteration {init.step})", flush=True)
+    return state
+
+
 def _check_resume_config(saved: dict[str, Any], current: dict[str, Any], run_dir: Path) -> None:
     if saved == current:
         return
@@ -185,43 +230,16 @@ def train(
         )
 
     setup = setup_training(cfg, env, mesh, randomization_fn)
-    train_env, nets, opt, init_fn = setup.env, setup.nets, setup.opt, setup.init
-    abstract, shardings = setup.abstract, setup.shardings
-    key = jax.random.PRNGKey(cfg.seed)
+    nets, shardings = setup.nets, setup.shardings
     replicated = NamedSharding(mesh, P())
-
     if resume:
         assert step is not None
-        target = jax.tree.map(
-            lambda s, sh: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=sh), abstract, shardings
-        )
-        learner, env_state, _ = ckpt.restore_state(
-            step, target.replace(env_state=None), target.env_state
-        )
-        if env_state is None:  # dropped to move the run between machines: fresh resets
-            print(
-                f"resume: checkpoint {step} has no env state; the {cfg.num_envs} envs start "
-                "from fresh resets (params, optimiser, normaliser and RNG are restored)",
-                flush=True,
-            )
-            env_state = jax.jit(train_env.reset, out_shardings=shardings.env_state)(
-                jax.random.fold_in(learner.key, step)
-            )
-        state = learner.replace(env_state=env_state)
+        state = _restored_state(ckpt, step, setup)
     else:
-        init = None if init_from is None else load_policy(init_from)
-        if init is not None:  # check the fit (shapes only) before anything is written
-            jax.eval_shape(lambda s: warm_start(s, init, opt), abstract)
-        write_config(run_dir, full_config)
-        state = jax.jit(init_fn, out_shardings=shardings)(key)
-        if init is not None:
-            state = jax.jit(
-                lambda s: warm_start(s, init, opt), out_shardings=shardings, donate_argnums=0
-            )(state)
-            print(f"init: params and normaliser of {init_from} (iteration {init.step})", flush=True)
+        state = _fresh_state(setup, jax.random.PRNGKey(cfg.seed), init_from, run_dir, full_config)
 
     step_fn = jax.jit(
-        make_train_step(cfg, train_env, nets, opt, mesh=mesh),
+        make_train_step(cfg, setup.env, nets, setup.opt, mesh=mesh),
         in_shardings=(shardings,),
         out_shardings=(shardings, replicated),
         donate_argnums=0,

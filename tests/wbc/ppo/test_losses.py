@@ -185,3 +185,16 @@ def test_config_json_round_trip():
         PPOConfig.from_dict({"num_env": 3})
     with pytest.raises(ValueError, match="actor_hidden"):
         NetworkConfig(actor_hidden=())
+
+
+def test_batch_carries_the_transition_experience_fields():
+    from wbc.types import Experience, Transition
+
+    names = [f.name for f in dataclasses.fields(Experience)]
+    fields = {n: jnp.full((2, 3), float(i)) for i, n in enumerate(names)}
+    rest = {n: jnp.zeros((2, 3)) for n in ("next_value", "reward", "done", "truncated")}
+    traj = Transition(**fields, **rest, episode_return=jnp.zeros(3), episode_length=jnp.zeros(3))
+    batch = PPOBatch(**traj.experience(), advantage=jnp.ones((2, 3)), returns=jnp.ones((2, 3)))
+    for i, n in enumerate(names):
+        np.testing.assert_array_equal(getattr(batch, n), float(i))
+    assert [f.name for f in dataclasses.fields(PPOBatch)] == [*names, "advantage", "returns"]

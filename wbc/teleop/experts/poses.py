@@ -76,6 +76,7 @@ def hand_on_fixed_surface(data: mujoco.MjData, masks: tuple[np.ndarray, np.ndarr
 
 
 def ee_pose(model, data) -> tuple[np.ndarray, np.ndarray]:
+    """EE site (position (3,), rotation (3, 3)) in the world."""
     i = model.site(robot.EE_SITE).id
     return data.site_xpos[i].copy(), data.site_xmat[i].reshape(3, 3).copy()
 
