@@ -34,19 +34,33 @@ def _arr(x: Any, xp: ModuleType) -> Array:
     return np.asarray(x, dtype=np.float64) if xp is np else xp.asarray(x)
 
 
+def _components(x: Array) -> tuple[Array, ...]:
+    """The entries along the last axis: (..., n) -> n arrays (...)."""
+    return tuple(x[..., i] for i in range(x.shape[-1]))
+
+
+def _stack(xp: ModuleType, xs: list[Array], axis: int) -> Array:
+    """`xp.stack(xs, axis)`. A per-step host call stacks scalars (or rows of them) into a new
+    leading axis, which `np.array` does several times faster than `np.stack` with equal values."""
+    if xp is np and axis == -(np.ndim(xs[0]) + 1):
+        return np.array(xs)
+    return xp.stack(xs, axis=axis)
+
+
 def quat_mul(a: Array, b: Array) -> Array:
     """Hamilton product a * b of (..., 4) quaternions."""
     xp = _xp(a, b)
-    aw, ax, ay, az = xp.moveaxis(_arr(a, xp), -1, 0)
-    bw, bx, by, bz = xp.moveaxis(_arr(b, xp), -1, 0)
-    return xp.stack(
+    aw, ax, ay, az = _components(_arr(a, xp))
+    bw, bx, by, bz = _components(_arr(b, xp))
+    return _stack(
+        xp,
         [
             aw * bw - ax * bx - ay * by - az * bz,
             aw * bx + ax * bw + ay * bz - az * by,
             aw * by - ax * bz + ay * bw + az * bx,
             aw * bz + ax * by - ay * bx + az * bw,
         ],
-        axis=-1,
+        -1,
     )
 
 
@@ -59,14 +73,15 @@ def quat_conj(q: Array) -> Array:
 def quat_to_mat(q: Array) -> Array:
     """(..., 4) unit quaternion -> (..., 3, 3) rotation matrix."""
     xp = _xp(q)
-    w, x, y, z = xp.moveaxis(_arr(q, xp), -1, 0)
-    return xp.stack(
+    w, x, y, z = _components(_arr(q, xp))
+    return _stack(
+        xp,
         [
-            xp.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-            xp.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-            xp.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+            _stack(xp, [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            _stack(xp, [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            _stack(xp, [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
         ],
-        axis=-2,
+        -2,
     )
 
 
@@ -82,7 +97,7 @@ def mat_to_quat(m: Array) -> Array:
     x = xp.copysign(x, m[..., 2, 1] - m[..., 1, 2])
     y = xp.copysign(y, m[..., 0, 2] - m[..., 2, 0])
     z = xp.copysign(z, m[..., 1, 0] - m[..., 0, 1])
-    q = xp.stack([w, x, y, z], -1)
+    q = _stack(xp, [w, x, y, z], -1)
     return q / xp.linalg.norm(q, axis=-1, keepdims=True)
 
 
@@ -92,14 +107,15 @@ def rpy_to_quat(rpy: Array) -> Array:
     rpy = _arr(rpy, xp)
     r, p, y = rpy[..., 0] / 2, rpy[..., 1] / 2, rpy[..., 2] / 2
     cr, sr, cp, sp, cy, sy = xp.cos(r), xp.sin(r), xp.cos(p), xp.sin(p), xp.cos(y), xp.sin(y)
-    return xp.stack(
+    return _stack(
+        xp,
         [
             cr * cp * cy + sr * sp * sy,
             sr * cp * cy - cr * sp * sy,
             cr * sp * cy + sr * cp * sy,
             cr * cp * sy - sr * sp * cy,
         ],
-        axis=-1,
+        -1,
     )
 
 
@@ -108,12 +124,10 @@ def axis_angle_to_mat(axis: Array, angle: Array) -> Array:
     xp = _xp(axis, angle)
     a = _arr(axis, xp)
     a = a / xp.linalg.norm(a, axis=-1, keepdims=True)
-    x, y, z = a[..., 0], a[..., 1], a[..., 2]
+    x, y, z = _components(a)
     zero = xp.zeros_like(x)
-    k = xp.stack(
-        [xp.stack([zero, -z, y], -1), xp.stack([z, zero, -x], -1), xp.stack([-y, x, zero], -1)],
-        axis=-2,
-    )
+    rows = [[zero, -z, y], [z, zero, -x], [-y, x, zero]]
+    k = _stack(xp, [_stack(xp, r, -1) for r in rows], -2)
     angle = _arr(angle, xp)[..., None, None]
     return xp.eye(3) + xp.sin(angle) * k + (1 - xp.cos(angle)) * k @ k
 
@@ -132,7 +146,7 @@ def mat_to_rotvec(m: Array) -> Array:
 def yaw_of(q: Array) -> Array:
     """Heading angle (...,) [rad] of (..., 4) quaternions."""
     xp = _xp(q)
-    w, x, y, z = xp.moveaxis(_arr(q, xp), -1, 0)
+    w, x, y, z = _components(_arr(q, xp))
     return xp.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
@@ -150,14 +164,8 @@ def yaw_mat(yaw: Array) -> Array:
     yaw = _arr(yaw, xp)
     c, s = xp.cos(yaw), xp.sin(yaw)
     zero, one = xp.zeros_like(yaw), xp.ones_like(yaw)
-    return xp.stack(
-        [
-            xp.stack([c, -s, zero], -1),
-            xp.stack([s, c, zero], -1),
-            xp.stack([zero, zero, one], -1),
-        ],
-        axis=-2,
-    )
+    rows = [[c, -s, zero], [s, c, zero], [zero, zero, one]]
+    return _stack(xp, [_stack(xp, r, -1) for r in rows], -2)
 
 
 def wrap_angle(a: Array) -> Array:
