@@ -2,8 +2,9 @@
 
 `mapping` implements eq. (1) of the WildLMa paper with pinch gripper, virtual joystick and a
 clutch; `shaping` clips and rate-limits every source's output; `stream` reads recorded
-OpenTeleVision-layout VR streams (docs/TELEOP_STREAM.md); `sources` puts them behind one
-`CommandSource` interface.
+OpenTeleVision-layout VR streams (docs/TELEOP_STREAM.md) and `transforms` their y-up frames;
+`sources` puts them behind one `CommandSource` interface; `experts` are the scripted operators
+and `rollout` runs an episode in C MuJoCo.
 """
 
 from wbc.teleop.hands import OperatorFrame, hysteresis, pinch_distance, synthetic_landmarks
