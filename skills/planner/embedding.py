@@ -168,3 +168,8 @@ class MiniLMEncoder:
 def load_encoder(model_dir: str | None = None) -> MiniLMEncoder:
     """One `MiniLMEncoder` per model folder per process (loading reads the whole weights file)."""
     return MiniLMEncoder(model_dir)
+
+
+def encode(texts: Sequence[str]) -> np.ndarray:
+    """(N, 384) unit embeddings by the process's default encoder (loaded on first use)."""
+    return load_encoder().encode(texts)

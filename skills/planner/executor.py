@@ -5,8 +5,8 @@ poses of the shortest edge path from the robot's current waypoint; any call gets
 and run by the skill of that name. A call that does not succeed is retried up to `retry_budget`
 times. If it still fails, the executor replans the remaining tasks from the failed call's task on
 with `Planner.ground`, excluding the waypoint where that task failed for its place query (so the
-next-best place is tried), and continues with the new calls; after `max_replans` replans it
-gives up. The symbolic state (waypoint, held object) is updated from the skills' effects.
+next-best place is tried), and continues with the new calls; after `max_replans` replans, or
+when no remaining waypoint lists the task's words (grounding fails), it gives up. The symbolic state (waypoint, held object) is updated from the skills' effects.
 """
 
 from __future__ import annotations
@@ -183,7 +183,7 @@ class PlanExecutor:
                     exclude=exclude,
                     task_offset=call.task,
                 )
-            except SearchError as e:
+            except (SearchError, PlanError) as e:
                 why = f"replanning found no alternative: {e}"
                 return _stopped(steps, replans, final, state, f"{failed}; {why}")
             # A task already achieved (e.g. the navigation before a failed pick) is re-grounded

@@ -16,7 +16,7 @@ import json
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from skills.interface import SymbolicState
+from skills.interface import Precondition, SkillSpec, SymbolicState
 from skills.planner.llm import parse_json
 from skills.planner.scene_graph import SceneGraph
 from skills.registry import SkillRegistry
@@ -197,8 +197,10 @@ def check_plan(
     """Every problem of `plan` against the library and the graph (empty if it may run).
 
     Checks, per call: the skill is registered; its text arguments are exactly the declared ones and
-    non-empty; a target is given when the skill needs one and names a waypoint of the graph; and
-    the skill's preconditions hold in the symbolic state reached by the calls before it.
+    non-empty, and each is a name the target waypoint lists (the held object's `object` argument
+    is checked against the hand instead); a target is given when the skill needs one and names a
+    waypoint of the graph; and the skill's preconditions hold in the symbolic state reached by the
+    calls before it.
     """
     problems: list[str] = []
     state = start if start is not None else SymbolicState()
@@ -234,10 +236,26 @@ def check_plan(
             pass
         else:
             problems.append(f"{where}: task index {c.task} outside the {len(plan.tasks)} tasks")
+        if c.target is not None:
+            problems += [f"{where}: {u}" for u in _unlisted(spec, c.args, graph, c.target)]
         unmet = spec.check(state, c.args, c.target)
         problems += [f"{where}: {u}" for u in unmet]
         state = spec.apply(state, c.args, c.target)
     return problems
+
+
+def _unlisted(
+    spec: SkillSpec, args: Mapping[str, str], graph: SceneGraph, target: str
+) -> list[str]:
+    """Arguments the target waypoint does not list (the words the skills were trained on)."""
+    listed = graph.waypoint(target).objects
+    out = []
+    for arg in spec.text_args:
+        word = args.get(arg, "")
+        from_hand = arg == "object" and Precondition.HOLDING in spec.preconditions
+        if word.strip() and not from_hand and word not in listed:
+            out.append(f"{arg} {word!r} is not listed at {target} (lists {list(listed)})")
+    return out
 
 
 def validate_plan(

@@ -8,6 +8,10 @@ not already there. Consecutive navigations collapse into the last one. Searches 
 place query within a plan. The plan is checked against the library and the graph
 (`plan.validate_plan`) before it is returned. `Planner.ground` is also the replanning entry point:
 the executor passes the remaining tasks, the robot's symbolic state and waypoints to avoid.
+
+Every text argument of a call is grounded (`grounding.Grounder`) in the names the graph lists at
+the call's waypoint, or in the held object's name: the skills only understand the words they were
+trained on, so the instruction's words ("the trash", "trash can") are never passed on verbatim.
 """
 
 from __future__ import annotations
@@ -15,11 +19,12 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Collection, Mapping, Sequence
 
-from skills.interface import SymbolicState
+from skills.interface import Precondition, SkillSpec, SymbolicState
 from skills.planner.coarse import Decomposer, LLMDecomposer
-from skills.planner.fine import LLMScorer, NodeScorer, SearchResult, bfs_search
+from skills.planner.fine import LLMScorer, NodeScorer, SearchError, SearchResult, bfs_search
+from skills.planner.grounding import AmbiguousArgument, Grounder, Grounding, UnlistedArgument
 from skills.planner.llm import LLMClient
-from skills.planner.plan import Plan, SkillCall, Task, validate_plan
+from skills.planner.plan import Plan, PlanError, SkillCall, Task, validate_plan
 from skills.planner.prompts import task_text
 from skills.planner.scene_graph import SceneGraph
 from skills.registry import SkillRegistry, default_registry
@@ -33,11 +38,15 @@ class PlanResult:
       plan: the skill calls (and the tasks they ground).
       reasoning: the coarse planner's reasoning.
       searches: one fine-planner search per distinct place query, in task order.
+      groundings: (task index, argument, grounding) of every text argument of the calls.
+      replans: why a chosen waypoint was given up while grounding (one line each).
     """
 
     plan: Plan
     reasoning: str
     searches: tuple[SearchResult, ...]
+    groundings: tuple[tuple[int, str, Grounding], ...] = ()
+    replans: tuple[str, ...] = ()
 
     def format(self) -> str:
         """Human-readable plan and search trace."""
@@ -47,9 +56,36 @@ class PlanResult:
         ]
         lines.append("search trace:")
         lines += ["  " + ln for s in self.searches for ln in s.format().splitlines()]
+        if self.groundings:
+            lines.append("grounding:")
+            lines += [f"  task {i} {arg}: {g}" for i, arg, g in self.groundings]
+        lines += [f"  replanned: {r}" for r in self.replans]
         lines.append("plan:")
         lines += [f"  {i}. {c}" for i, c in enumerate(self.plan.calls)]
         return "\n".join(lines)
+
+
+@dataclasses.dataclass(frozen=True)
+class Grounded:
+    """The output of `Planner.ground_traced`: calls, searches and the grounding trace."""
+
+    calls: tuple[SkillCall, ...]
+    searches: tuple[SearchResult, ...]
+    groundings: tuple[tuple[int, str, Grounding], ...]
+    replans: tuple[str, ...]
+
+
+class _Unlisted(Exception):
+    """An argument the chosen waypoint does not list, with the query that chose it."""
+
+    def __init__(self, error: UnlistedArgument, query: str, node: str):
+        super().__init__(str(error))
+        self.error, self.query, self.node = error, query, node
+
+
+def _from_hand(spec: SkillSpec, arg: str) -> bool:
+    """Whether the argument names the held object (the `object` of a skill that needs one)."""
+    return arg == "object" and Precondition.HOLDING in spec.preconditions
 
 
 class Planner:
@@ -62,11 +98,13 @@ class Planner:
         registry: SkillRegistry | None = None,
         *,
         beam_width: int = 1,
+        grounder: Grounder | None = None,
     ):
         self.decomposer = decomposer
         self.scorer = scorer
         self.registry = registry if registry is not None else default_registry()
         self.beam_width = beam_width
+        self.grounder = grounder if grounder is not None else Grounder()
         self.nav_skill = self.registry.navigation_skill()
 
     def ground(
@@ -78,7 +116,7 @@ class Planner:
         exclude: Mapping[str, Collection[str]] | None = None,
         task_offset: int = 0,
     ) -> tuple[tuple[SkillCall, ...], tuple[SearchResult, ...]]:
-        """Skill calls for `tasks` (fine planning).
+        """Skill calls for `tasks` (fine planning), their text arguments grounded in the graph.
 
         Args:
           tasks: coarse tasks, in order.
@@ -89,12 +127,80 @@ class Planner:
 
         Returns:
           The calls and the searches run (one per distinct query).
+
+        Raises:
+          PlanError: an argument is listed nowhere the search can go, or is ambiguous.
         """
-        exclude = exclude or {}
+        r = self.ground_traced(tasks, graph, start=start, exclude=exclude, task_offset=task_offset)
+        return r.calls, r.searches
+
+    def ground_traced(
+        self,
+        tasks: Sequence[Task],
+        graph: SceneGraph,
+        *,
+        start: SymbolicState | None = None,
+        exclude: Mapping[str, Collection[str]] | None = None,
+        task_offset: int = 0,
+    ) -> Grounded:
+        """`ground` with the trace: each argument's grounding and each replan it caused.
+
+        A word the chosen waypoint does not list is a planning error: that waypoint is excluded
+        for the task's place query and the tasks are grounded again (the executor's replanning,
+        before anything runs), so the search moves to the next-best place. A word no waypoint
+        lists cannot be fixed that way and fails at once, as does an ambiguous one.
+        """
         start = start if start is not None else SymbolicState()
+        avoid = {q: set(ws) for q, ws in (exclude or {}).items()}
+        self._check_listed_somewhere(tasks, graph, start)
+        replans: list[str] = []
+        while True:
+            try:
+                return self._ground_once(tasks, graph, start, avoid, task_offset, tuple(replans))
+            except _Unlisted as e:
+                if not e.query:
+                    raise e.error from None
+                avoid.setdefault(e.query, set()).add(e.node)
+                replans.append(f"{e.error.problems[0]}; replanning {e.query!r} without {e.node}")
+            except SearchError as e:
+                why = replans[-1] if replans else ""
+                raise PlanError([f"no waypoint left to ground the tasks: {e}", why]) from None
+
+    def _check_listed_somewhere(
+        self, tasks: Sequence[Task], graph: SceneGraph, start: SymbolicState
+    ) -> None:
+        """Fail before any search when a word grounds at no waypoint (replanning cannot help)."""
+        listed = tuple(dict.fromkeys(o for w in graph.waypoints for o in w.objects))
+        for t in tasks:
+            if t.skill not in self.registry:
+                continue  # validate_plan names unknown skills
+            spec = self.registry.spec(t.skill)
+            for arg in spec.text_args:
+                word = t.args.get(arg, "")
+                if not word.strip() or _from_hand(spec, arg):
+                    continue
+                try:
+                    self.grounder.resolve(word, listed, "any waypoint")
+                except UnlistedArgument as e:
+                    raise PlanError(
+                        [f"task {task_text(t)!r}: {e.problems[0]}; no replan can ground it"]
+                    ) from None
+                except AmbiguousArgument:
+                    pass  # several waypoints list a fit; the chosen waypoint decides
+
+    def _ground_once(
+        self,
+        tasks: Sequence[Task],
+        graph: SceneGraph,
+        start: SymbolicState,
+        exclude: Mapping[str, Collection[str]],
+        task_offset: int,
+        replans: tuple[str, ...],
+    ) -> Grounded:
         cache: dict[str, SearchResult] = {}
         calls: list[SkillCall] = []
-        at = start.at_node
+        groundings: list[tuple[int, str, Grounding]] = []
+        at, held = start.at_node, start.holding
         for k, t in enumerate(tasks):
             idx = task_offset + k
             if t.query:
@@ -117,7 +223,16 @@ class Planner:
             if node is not None and node != at:
                 calls.append(SkillCall(self.nav_skill, {}, node, idx))
                 at = node
-            calls.append(SkillCall(t.skill, dict(t.args), node, idx))
+            args = {}
+            spec = self.registry.spec(t.skill) if t.skill in self.registry else None
+            for arg, word in t.args.items():
+                g = self._ground_arg(spec, arg, word, graph, node, held, t.query)
+                if g is not None:
+                    groundings.append((idx, arg, g))
+                args[arg] = g.name if g is not None else word
+            calls.append(SkillCall(t.skill, args, node, idx))
+            if spec is not None:
+                held = spec.apply(SymbolicState(at, held), args, node).holding
         collapsed: list[SkillCall] = []
         for c in calls:
             if collapsed and c.skill == self.nav_skill and collapsed[-1].skill == self.nav_skill:
@@ -125,13 +240,41 @@ class Planner:
             else:
                 collapsed.append(c)
         # A navigation to where the robot already stands is a no-op.
-        if (
-            collapsed
-            and collapsed[0].skill == self.nav_skill
-            and collapsed[0].target == start.at_node
-        ):
-            collapsed = collapsed[1:]
-        return tuple(collapsed), tuple(cache.values())
+        here, kept = start.at_node, []
+        for c in collapsed:
+            if c.skill == self.nav_skill:
+                if c.target == here:
+                    continue
+                here = c.target
+            kept.append(c)
+        return Grounded(tuple(kept), tuple(cache.values()), tuple(groundings), replans)
+
+    def _ground_arg(
+        self,
+        spec: SkillSpec | None,
+        arg: str,
+        word: str,
+        graph: SceneGraph,
+        node: str | None,
+        held: str | None,
+        query: str,
+    ) -> Grounding | None:
+        """The grounding of one argument, None where `validate_plan` will name the problem."""
+        if spec is None or arg not in spec.text_args or not word.strip():
+            return None
+        if _from_hand(spec, arg):
+            if held is None:
+                return None  # "needs a held object" is reported by validate_plan
+            try:
+                return self.grounder.resolve(word, (held,), "the hand")
+            except UnlistedArgument:
+                raise PlanError([f"{spec.name} of {word!r} but the robot holds {held!r}"]) from None
+        if node is None:
+            return None  # "needs a target waypoint"
+        try:
+            return self.grounder.resolve(word, graph.waypoint(node).objects, node)
+        except UnlistedArgument as e:
+            raise _Unlisted(e, query, node) from None
 
     def plan(
         self, instruction: str, graph: SceneGraph, *, start: SymbolicState | None = None
@@ -143,10 +286,10 @@ class Planner:
         """
         start = start if start is not None else SymbolicState()
         dec = self.decomposer.decompose(instruction, self.registry)
-        calls, searches = self.ground(dec.tasks, graph, start=start)
-        plan = Plan(instruction, calls, dec.tasks)
+        r = self.ground_traced(dec.tasks, graph, start=start)
+        plan = Plan(instruction, r.calls, dec.tasks)
         validate_plan(plan, self.registry, graph, start)
-        return PlanResult(plan, dec.reasoning, searches)
+        return PlanResult(plan, dec.reasoning, r.searches, r.groundings, r.replans)
 
 
 def offline_planner(registry: SkillRegistry | None = None, *, beam_width: int = 1) -> Planner:
@@ -158,11 +301,25 @@ def offline_planner(registry: SkillRegistry | None = None, *, beam_width: int = 
     """
     from skills.planner.offline import EmbeddingScorer, RuleDecomposer
 
-    return Planner(RuleDecomposer(), EmbeddingScorer(), registry, beam_width=beam_width)
+    scorer = EmbeddingScorer()
+    grounder = Grounder(embed=scorer.embed)  # one embedding cache for places and words
+    return Planner(RuleDecomposer(), scorer, registry, beam_width=beam_width, grounder=grounder)
 
 
 def llm_planner(
     client: LLMClient, registry: SkillRegistry | None = None, *, beam_width: int = 1
 ) -> Planner:
-    """The LLM planner: chain-of-thought decomposition + LLM node scoring."""
-    return Planner(LLMDecomposer(client), LLMScorer(client), registry, beam_width=beam_width)
+    """The LLM planner: chain-of-thought decomposition + LLM node scoring.
+
+    Arguments are grounded with MiniLM as the last rule, loaded only when a word needs it (an
+    LLM's words are usually listed, normalised or synonyms, and the `planner` extra may be absent).
+    """
+    from skills.planner.embedding import encode
+
+    return Planner(
+        LLMDecomposer(client),
+        LLMScorer(client),
+        registry,
+        beam_width=beam_width,
+        grounder=Grounder(embed=encode),
+    )

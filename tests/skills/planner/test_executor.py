@@ -1,6 +1,7 @@
 """Executor: real navigation on a kinematic base, learned-skill adapters with scripted policies,
 retries and replanning after failure."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -14,6 +15,7 @@ from skills.planner.fine import FunctionScorer
 from skills.planner.offline import RuleDecomposer
 from skills.planner.plan import Plan, PlanError, SkillCall
 from skills.planner.planner import Planner
+from skills.planner.scene_graph import SceneGraph
 from skills.registry import default_registry
 
 
@@ -69,7 +71,21 @@ def test_clean_the_trash_runs_to_completion(home):
     assert report.steps[1].outcome.reason == "end signal"
 
 
+def trash_all_along_the_hallway(home):
+    """The sample home with a paper cup (trash, by the grounding's categories) at the hallway
+    waypoints that list no trash: a call may only pick trash where the graph lists some, so each
+    replan needs a place that does."""
+    wps = tuple(
+        dataclasses.replace(w, objects=(*w.objects, "paper cup"))
+        if w.parent == "hallway" and "trash" not in w.objects
+        else w
+        for w in home.waypoints
+    )
+    return SceneGraph(home.nodes, wps, home.edges)
+
+
 def test_failure_retries_then_replans_to_next_best_place(home):
+    home = trash_all_along_the_hallway(home)
     east = home.waypoint("hallway/east_end").pose.as_tuple()
     planner, ex, robot = make(home, pick_works_at=east)
     plan = planner.plan(
@@ -94,6 +110,38 @@ def test_failure_retries_then_replans_to_next_best_place(home):
     assert len(report.replans) == 2
     assert report.final_plan.calls[-1].target == "kitchen/bin"
     assert report.state.holding is None
+
+
+def test_replan_skips_places_that_do_not_list_the_object(home):
+    """In the sample home only hallway/middle and living_room/sofa list trash: after the pick
+    fails at the middle, the replan goes to the sofa, never to a hallway waypoint without trash."""
+    sofa = home.waypoint("living_room/sofa").pose.as_tuple()
+    planner, ex, _ = make(home, pick_works_at=sofa)
+    plan = planner.plan(
+        "clean the trash in the hallway", home, start=SymbolicState("hallway/entrance")
+    ).plan
+    report = ex.execute(plan)
+    assert report.success, report.format()
+    picks = [
+        (s.call.target, s.outcome.status.value) for s in report.steps if s.call.skill == "pick"
+    ]
+    assert picks == [
+        ("hallway/middle", "timeout"),
+        ("hallway/middle", "timeout"),
+        ("living_room/sofa", "success"),
+    ]
+    assert len(report.replans) == 1
+
+
+def test_replan_stops_when_no_other_place_lists_the_object(home):
+    planner, ex, _ = make(home, pick_works_at=(100.0, 100.0), cfg=ExecutorConfig(max_replans=5))
+    plan = planner.plan("pick up the trash bin", home, start=SymbolicState("hallway/entrance")).plan
+    assert [c.target for c in plan.calls if c.skill == "pick"] == ["kitchen/bin"]
+    report = ex.execute(plan)
+    assert not report.success
+    assert "replanning found no alternative" in report.reason
+    assert "'trash bin' is not listed at" in report.reason
+    assert {s.call.target for s in report.steps if s.call.skill == "pick"} == {"kitchen/bin"}
 
 
 def test_gives_up_after_replan_budget(home):
