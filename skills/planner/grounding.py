@@ -254,10 +254,10 @@ class Grounder:
     ) -> Grounding:
         if not names:
             raise UnlistedArgument(word, names, where)
-        if self.embed is None:
-            raise UnlistedArgument(word, names, where, "no embedding model given")
         if not ok:
             raise UnlistedArgument(word, names, where, "every name differs in colour or kind")
+        if self.embed is None:
+            raise UnlistedArgument(word, names, where, "no embedding model given")
         try:
             e = self.embed([w, *(norms[n] for n in ok)])
         except ImportError as err:
@@ -267,10 +267,10 @@ class Grounder:
         best = float(sims[order[0]])
         second = float(sims[order[1]]) if len(ok) > 1 else -1.0
         if best < self.cfg.threshold:
-            why = f"closest {ok[order[0]]!r} at similarity {best:.2f} < {self.cfg.threshold}"
+            why = f"closest {ok[order[0]]!r} at similarity {best:.3f} < {self.cfg.threshold}"
             raise UnlistedArgument(word, names, where, why)
         if best - second < self.cfg.margin:
             raise AmbiguousArgument(
-                word, [ok[order[0]], ok[order[1]]], where, f"embedding {best:.2f} vs {second:.2f}"
+                word, [ok[order[0]], ok[order[1]]], where, f"embedding {best:.3f} vs {second:.3f}"
             )
         return Grounding(word, ok[order[0]], "embedding", best)

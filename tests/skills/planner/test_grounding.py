@@ -1,0 +1,287 @@
+"""Grounding of text arguments: the resolver's rules, and the planner on a graph of one's own,
+through the offline planner and the LLM path, with the error path (replan, then PlanError)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from skills.interface import SymbolicState
+from skills.planner.builder import SceneDescription, SceneRoom, SceneWaypoint, export_scenes
+from skills.planner.coarse import LLMDecomposer
+from skills.planner.fine import FunctionScorer
+from skills.planner.grounding import (
+    AmbiguousArgument,
+    Grounder,
+    GroundingConfig,
+    UnlistedArgument,
+    normalise,
+)
+from skills.planner.plan import Plan, PlanError, SkillCall, Task, check_plan
+from skills.planner.planner import Planner
+from skills.planner.scene_graph import SceneGraph
+from skills.registry import default_registry
+
+REG = default_registry()
+
+
+def flat() -> SceneGraph:
+    """A user's own flat: a hallway with a red cube and a paper ball, a kitchen with two bins,
+    a study with a shelf and a blue book."""
+    wp = SceneWaypoint
+    d = SceneDescription(
+        name="flat",
+        building="my_flat",
+        rooms=(
+            SceneRoom(
+                "hallway",
+                (wp("door", 0, 0), wp("rug", 3, 0, 0, "a rug", ("red cube", "paper ball"))),
+            ),
+            SceneRoom(
+                "kitchen",
+                (wp("door", 3, 2), wp("corner", 4, 4, 0, "the bins", ("bin", "recycling bin"))),
+            ),
+            SceneRoom(
+                "study",
+                (wp("door", 0, 2), wp("shelf", -1, 4, 0, "a bookshelf", ("shelf", "blue book"))),
+            ),
+        ),
+        connections=(("hallway/rug", "kitchen/door"), ("hallway/door", "study/door")),
+    )
+    return SceneGraph.from_dict(export_scenes([d]))
+
+
+# ---- the resolver ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "word, names, name, rule",
+    [
+        ("red cube", ("red cube", "paper ball"), "red cube", "exact"),
+        ("the Red Cubes", ("red cube",), "red cube", "normalised"),
+        ("the red cube in the kitchen", ("red cube", "blue block"), "red cube", "normalised"),
+        ("kitchen's red cube", ("red cube",), "red cube", "partial"),
+        ("cube", ("red cube", "paper ball"), "red cube", "partial"),
+        ("big red cube", ("red cube", "cube"), "red cube", "partial"),
+        ("kitchen bin", ("bin", "recycling bin"), "bin", "partial"),
+        ("trash can", ("trash bin", "recycling bin"), "trash bin", "synonym"),
+        ("garbage can", ("bin", "recycling bin"), "bin", "synonym"),
+        ("bookcase", ("shelf", "blue book"), "shelf", "synonym"),
+        ("door opener", ("door button",), "door button", "synonym"),
+        ("crumpled paper", ("paper ball", "soda can"), "paper ball", "synonym"),
+        ("the trash", ("green wrapper", "red cube"), "green wrapper", "category"),
+        ("trash", ("paper ball",), "paper ball", "category"),
+    ],
+)
+def test_resolver_rules(word, names, name, rule):
+    g = Grounder().resolve(word, names, "W")
+    assert (g.name, g.rule) == (name, rule)
+
+
+@pytest.mark.parametrize(
+    "word, names, message",
+    [
+        ("blue cube", ("red cube",), "differs in colour or kind"),
+        ("trash can", ("soda can",), "differs in colour or kind"),  # a bin is not trash
+        ("trash", ("trash bin",), "differs in colour or kind"),
+        ("sofa", ("trash bin", "paper ball"), "'sofa' is not listed at W"),
+        ("mug", (), "which lists nothing"),
+        ("lamp", ("red cube",), "no embedding model given"),
+    ],
+)
+def test_resolver_rejects(word, names, message):
+    with pytest.raises(UnlistedArgument, match=message):
+        Grounder().resolve(word, names, "W")
+
+
+def test_resolver_ambiguity_is_its_own_error():
+    with pytest.raises(AmbiguousArgument, match="'cube' at W could be 'red cube' or 'blue cube'"):
+        Grounder().resolve("cube", ("red cube", "blue cube"), "W")
+
+
+def fake_embed(table):
+    """Unit vectors from a {text: vector} table (unknown texts get an orthogonal axis)."""
+
+    def embed(texts):
+        out = np.zeros((len(texts), 4), np.float32)
+        for i, t in enumerate(texts):
+            v = np.asarray(table.get(t, (0, 0, 0, 1)), np.float32)
+            out[i] = v / np.linalg.norm(v)
+        return out
+
+    return embed
+
+
+def test_embedding_rule_threshold_and_margin():
+    embed = fake_embed({"couchy": (1, 0.1, 0, 0), "sofa": (1, 0, 0, 0), "chair": (0, 1, 0, 0)})
+    g = Grounder(embed=embed).resolve("couchy", ("sofa", "chair"), "W")
+    assert (g.name, g.rule) == ("sofa", "embedding") and g.score > 0.99
+    strict = Grounder(GroundingConfig(threshold=0.999), embed=embed)
+    with pytest.raises(UnlistedArgument, match="similarity 0.995 < 0.999"):
+        strict.resolve("couchy", ("sofa", "chair"), "W")
+    close = fake_embed({"seat": (1, 1, 0, 0), "sofa": (1, 0, 0, 0), "chair": (0, 1, 0, 0)})
+    with pytest.raises(AmbiguousArgument, match="embedding 0.707 vs 0.707"):
+        Grounder(embed=close).resolve("seat", ("sofa", "chair"), "W")
+
+
+def test_embedding_rule_with_minilm():
+    from skills.planner.embedding import encode
+
+    g = Grounder(embed=encode)
+    assert g.resolve("soda", ("soda can", "trash bin"), "W").name == "soda can"
+    with pytest.raises(UnlistedArgument, match="closest 'red cube' at similarity 0.30"):
+        g.resolve("lamp", ("red cube", "blue book"), "W")
+
+
+def test_normalise():
+    assert normalise("The kitchen's Boxes!") == "kitchen box"
+    assert normalise("shelves in the study", strip_place=True) == "shelf"
+    assert normalise("tennis ball") == "tennis ball"
+
+
+# ---- the planner on a graph of one's own ---------------------------------------------------------
+
+
+def calls(result):
+    return [(c.skill, dict(c.args), c.target) for c in result.plan.calls]
+
+
+@pytest.fixture(scope="module")
+def offline():
+    from skills.planner.planner import offline_planner
+
+    return offline_planner()
+
+
+def test_offline_plan_uses_listed_names(offline):
+    r = offline.plan(
+        "put the red cube in the kitchen into the trash can",
+        flat(),
+        start=SymbolicState("hallway/door"),
+    )
+    assert calls(r) == [
+        ("navigate", {}, "hallway/rug"),
+        ("pick", {"object": "red cube"}, "hallway/rug"),
+        ("navigate", {}, "kitchen/corner"),
+        ("place", {"object": "red cube", "receptacle": "bin"}, "kitchen/corner"),
+    ]
+    assert "task 3 receptacle: 'trash can' -> 'bin' (synonym)" in r.format()
+
+
+def test_offline_plan_category_and_partial_names(offline):
+    r = offline.plan("clean the trash in the hallway", flat(), start=SymbolicState("hallway/door"))
+    assert calls(r)[1] == ("pick", {"object": "paper ball"}, "hallway/rug")
+    assert calls(r)[-1] == (
+        "place",
+        {"object": "paper ball", "receptacle": "bin"},
+        "kitchen/corner",
+    )
+    r = offline.plan("move the book to the top shelf", flat(), start=SymbolicState("hallway/door"))
+    assert calls(r) == [
+        ("navigate", {}, "study/shelf"),
+        ("pick", {"object": "blue book"}, "study/shelf"),
+        ("place", {"object": "blue book", "receptacle": "shelf"}, "study/shelf"),
+    ]
+
+
+def test_word_listed_nowhere_fails_before_any_search():
+    searched = []
+
+    def scorer(task, query, cands):
+        searched.append(query)
+        return [1.0] * len(cands)
+
+    from skills.planner.offline import RuleDecomposer
+
+    planner = Planner(RuleDecomposer(), FunctionScorer(scorer))
+    with pytest.raises(PlanError, match="'sofa' is not listed at any waypoint.*no replan"):
+        planner.plan("put the red cube on the sofa", flat())
+    assert searched == []
+
+
+def test_unlisted_at_the_chosen_waypoint_replans_elsewhere():
+    """The scorer prefers the kitchen corner for the cube; it lists no cube, so the planner
+    replans the query without it and lands at the hallway rug."""
+
+    def scorer(task, query, cands):
+        return [1.0 if "corner" in c.id or c.id == "kitchen" else 0.5 for c in cands]
+
+    from skills.planner.offline import RuleDecomposer
+
+    planner = Planner(RuleDecomposer(), FunctionScorer(scorer))
+    r = planner.plan("pick up the red cube", flat(), start=SymbolicState("hallway/door"))
+    assert calls(r)[-1] == ("pick", {"object": "red cube"}, "hallway/rug")
+    assert r.replans[0].startswith("'red cube' is not listed at kitchen/corner")
+    assert "kitchen/door" in r.replans[1]  # the kitchen's other waypoint, then the hallway
+
+
+def test_place_names_the_held_object():
+    planner = Planner(None, FunctionScorer(lambda t, q, cs: [1.0] * len(cs)))  # type: ignore[arg-type]
+    tasks = (Task("place", {"object": "the cube", "receptacle": "trash can"}, "bins"),)
+    got, _ = planner.ground(tasks, flat(), start=SymbolicState("kitchen/door", "red cube"))
+    assert got[-1] == SkillCall(
+        "place", {"object": "red cube", "receptacle": "bin"}, "kitchen/corner", 0
+    )
+    with pytest.raises(PlanError, match="place of 'blue book' but the robot holds 'red cube'"):
+        planner.ground(
+            (Task("place", {"object": "blue book", "receptacle": "bin"}, "bins"),),
+            flat(),
+            start=SymbolicState("kitchen/door", "red cube"),
+        )
+
+
+class ScriptedLLM:
+    """An LLM client that answers the decomposition with fixed tasks and scores by keywords."""
+
+    def __init__(self, tasks):
+        self.tasks = tasks
+
+    def chat(self, messages, *, json_mode=False):
+        user = messages[-1].content
+        if user.startswith("Instruction:"):
+            return json.dumps({"reasoning": "scripted", "tasks": self.tasks})
+        place = user.split("Place sought: ")[1].split("\n")[0].lower().split()
+        scores = {}
+        for line in user.splitlines():
+            if line.startswith("- id: "):
+                nid = json.loads(line[6:].split(" (")[0])
+                scores[nid] = sum(w in line.lower() for w in place) / len(place)
+        return json.dumps({"scores": scores})
+
+
+def test_llm_path_grounds_its_words():
+    from skills.planner.fine import LLMScorer
+
+    tasks = [
+        {"skill": "navigate", "args": {}, "query": "red cube rug hallway"},
+        {"skill": "pick", "args": {"object": "red cube in the hallway"}, "query": "red cube rug hallway"},
+        {"skill": "navigate", "args": {}, "query": "bin corner kitchen"},
+        {"skill": "place", "args": {"object": "cube", "receptacle": "garbage can"},
+         "query": "bin corner kitchen"},
+    ]  # fmt: skip
+    client = ScriptedLLM(tasks)
+    planner = Planner(LLMDecomposer(client), LLMScorer(client), REG)
+    r = planner.plan("bin the cube", flat(), start=SymbolicState("hallway/door"))
+    assert calls(r) == [
+        ("navigate", {}, "hallway/rug"),
+        ("pick", {"object": "red cube"}, "hallway/rug"),
+        ("navigate", {}, "kitchen/corner"),
+        ("place", {"object": "red cube", "receptacle": "bin"}, "kitchen/corner"),
+    ]
+    client.tasks = [{"skill": "pick", "args": {"object": "laptop"}, "query": "desk"}]
+    with pytest.raises(PlanError, match="'laptop' is not listed at any waypoint"):
+        planner.plan("get my laptop", flat())
+
+
+def test_check_plan_rejects_unlisted_words():
+    p = Plan(
+        "x",
+        (
+            SkillCall("navigate", {}, "hallway/rug"),
+            SkillCall("pick", {"object": "cube"}, "hallway/rug"),
+        ),
+    )
+    assert check_plan(p, REG, flat(), SymbolicState("hallway/door")) == [
+        "call 1 pick(object='cube') @ hallway/rug: object 'cube' is not listed at hallway/rug "
+        "(lists ['red cube', 'paper ball'])"
+    ]
