@@ -245,21 +245,23 @@ def _material(spec: mujoco.MjSpec, name: str, rgb1, rgb2, repeat) -> str:
     return f"{name}_mat"
 
 
-def apply_appearance(spec: mujoco.MjSpec, app: Appearance) -> None:
-    """Floor and wall materials, back and side walls (visual only), key light and ambient."""
+def apply_appearance(spec: mujoco.MjSpec, app: Appearance, *, backdrop: bool = True) -> None:
+    """Floor material, key light and ambient; with `backdrop`, the wall material and the back
+    and side walls (visual only) of a one-task scene."""
     spec.geom(robot.FLOOR_GEOM).material = _material(
         spec, "floor", app.floor_rgb1, app.floor_rgb2, (12, 12)
     )
     spec.geom(robot.FLOOR_GEOM).size = [6.0, 6.0, 0.05]
-    wall = _material(spec, "wall", app.wall_rgb1, app.wall_rgb2, (6, 3))
-    d = app.wall_distance
-    for name, pos, half in (
-        ("wall_back", (d, 0, 1.5), (0.02, 4.0, 1.5)),
-        ("wall_left", (d / 2 - 0.5, 3.0, 1.5), (d / 2 + 1.5, 0.02, 1.5)),
-        ("wall_right", (d / 2 - 0.5, -3.0, 1.5), (d / 2 + 1.5, 0.02, 1.5)),
-    ):
-        g = add_box(spec.worldbody, name, half, pos, (1, 1, 1, 1), collide=False)
-        g.material = wall
+    if backdrop:
+        wall = _material(spec, "wall", app.wall_rgb1, app.wall_rgb2, (6, 3))
+        d = app.wall_distance
+        for name, pos, half in (
+            ("wall_back", (d, 0, 1.5), (0.02, 4.0, 1.5)),
+            ("wall_left", (d / 2 - 0.5, 3.0, 1.5), (d / 2 + 1.5, 0.02, 1.5)),
+            ("wall_right", (d / 2 - 0.5, -3.0, 1.5), (d / 2 + 1.5, 0.02, 1.5)),
+        ):
+            g = add_box(spec.worldbody, name, half, pos, (1, 1, 1, 1), collide=False)
+            g.material = wall
     light = spec.light("sun")
     light.dir = list(app.light_dir)
     light.diffuse = list(app.light_diffuse)
@@ -305,6 +307,8 @@ class Scene(abc.ABC):
     # Event tasks (a button press) succeed once the detector has fired at any step; state tasks
     # (an object lifted, in a bin, a door open) must hold at the end of the episode.
     success_latches: ClassVar[bool] = False
+    # A one-task scene stands in front of a visual backdrop; a world with its own walls has none.
+    backdrop: ClassVar[bool] = True
 
     def sample(self, seed: int, split: str = "id") -> SceneVariant:
         """Draw a variant; the same (seed, split) always gives the same variant."""
@@ -347,7 +351,7 @@ class Scene(abc.ABC):
         spec.modelname = f"{self.name}_{variant.split}_{variant.seed}"
         for key in list(spec.keys):
             spec.delete(key)  # the robot-only keyframe has the wrong size once objects are added
-        apply_appearance(spec, variant.appearance)
+        apply_appearance(spec, variant.appearance, backdrop=self.backdrop)
         self._add_fixtures(spec, variant)
         for obj in variant.objects:
             add_object(spec, obj)
@@ -355,6 +359,13 @@ class Scene(abc.ABC):
 
     def build(self, variant: SceneVariant) -> tuple[mujoco.MjModel, mujoco.MjData]:
         """Compile the variant; the model gets a full-size HOME keyframe (robot standing)."""
+        model = self.keyed_spec(variant).compile()
+        data = mujoco.MjData(model)
+        self.reset(model, data, variant)
+        return model, data
+
+    def keyed_spec(self, variant: SceneVariant) -> mujoco.MjSpec:
+        """`spec(variant)` with the full-size HOME keyframe (what `build` compiles)."""
         spec = self.spec(variant)
         model = spec.compile()
         robot_model = robot.load_model("full")
@@ -371,10 +382,7 @@ class Scene(abc.ABC):
                 a
             ]
         spec.add_key(name=robot.HOME_KEY, qpos=qpos, ctrl=ctrl)
-        model = spec.compile()
-        data = mujoco.MjData(model)
-        self.reset(model, data, variant)
-        return model, data
+        return spec
 
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData, variant: SceneVariant) -> None:
         """Robot standing at the origin, objects at rest where the variant puts them."""
