@@ -18,17 +18,14 @@ rooms, standing poses, positioned objects under the names the skills were traine
 The graph and the model of `sample(0, "id")` ship beside this file (`house_graph.json`,
 `house.xml`); regenerate both with
 
-    python -m envs.scenes.house --xml envs/scenes/house.xml \
+    python -m envs.scenes house --xml envs/scenes/house.xml \
         | python -m skills.planner.builder - envs/scenes/house_graph.json
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import json
 import math
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -322,23 +319,3 @@ def latch(done: tuple[bool, ...], now: dict[str, bool]) -> tuple[bool, ...]:
         out.append(d)
         before = d
     return tuple(out)
-
-
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description="print the house layout JSON (and write its model)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--split", default="id")
-    p.add_argument("--task", default="trash", choices=TASKS)
-    p.add_argument("--xml", default="", help="also write the model (with its HOME key) here")
-    a = p.parse_args(argv)
-    house = House(a.task)
-    v = house.sample(a.seed, a.split)
-    if a.xml:
-        Path(a.xml).write_text(house.keyed_spec(v).to_xml())
-    json.dump(house.scene_graph(v), sys.stdout, indent=2)
-    print()
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -9,12 +9,19 @@ them, so they are physically adjacent) and stops of one room within `connect_rad
 with poses, objects with positions, doorways between rooms) becomes a floor under its building;
 objects are attached to the nearest waypoint of their room. It returns the documented JSON object
 (and writes it if given a path), so the MuJoCo scenes can ship their graph beside their XML.
+
+`from_layout` reads the JSON layout a sim world prints (`python -m envs.scenes house`: rooms,
+standing poses, positioned objects, doorways, extra edges) into a `SceneDescription`; the planner
+never imports the sim, so the two meet in that JSON:
+
+    python -m envs.scenes house | python -m skills.planner.builder - envs/scenes/house_graph.json
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -256,3 +263,69 @@ def export_scenes(
     if path is not None:
         Path(path).write_text(json.dumps(d, indent=2) + "\n")
     return d
+
+
+def from_layout(layout: Mapping[str, Any]) -> SceneDescription:
+    """The `SceneDescription` of a sim world's layout JSON.
+
+    Args:
+      layout: {"floor", "building", "description", "rooms": [{name, description}], "waypoints":
+        [{room, name, x, y, yaw, description?}], "objects": [{name, x, y, room}], "doorways":
+        [{waypoints: [a, b]}], "edges": [[a, b]], "connect_radius", "object_radius"?}; other
+        keys (the sim's own: bounds, stations, widths) are ignored.
+
+    Raises:
+      SceneGraphError: a required key is missing or a waypoint names an unknown room.
+    """
+    missing = [k for k in ("floor", "rooms", "waypoints") if k not in layout]
+    if missing:
+        raise SceneGraphError([f"the layout has no {k!r}" for k in missing])
+    rooms = {r["name"]: r for r in layout["rooms"]}
+    unknown = sorted({w["room"] for w in layout["waypoints"]} - set(rooms))
+    if unknown:
+        raise SceneGraphError([f"waypoints name unknown rooms {unknown}"])
+    by_room: dict[str, list[SceneWaypoint]] = {name: [] for name in rooms}
+    for w in layout["waypoints"]:
+        by_room[w["room"]].append(
+            SceneWaypoint(
+                w["name"],
+                float(w["x"]),
+                float(w["y"]),
+                float(w.get("yaw", 0.0)),
+                w.get("description", ""),
+            )
+        )
+    connections = [tuple(d["waypoints"]) for d in layout.get("doorways", ())]
+    connections += [tuple(e) for e in layout.get("edges", ())]
+    return SceneDescription(
+        name=layout["floor"],
+        building=layout.get("building", "building"),
+        description=layout.get("description", ""),
+        rooms=tuple(
+            SceneRoom(name, tuple(by_room[name]), r.get("description", ""))
+            for name, r in rooms.items()
+        ),
+        objects=tuple(
+            SceneObject(o["name"], float(o["x"]), float(o["y"]), o.get("room"))
+            for o in layout.get("objects", ())
+        ),
+        connections=tuple(connections),  # type: ignore[arg-type]
+        connect_radius=float(layout.get("connect_radius", 3.0)),
+        object_radius=float(layout.get("object_radius", 2.0)),
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """`python -m skills.planner.builder LAYOUT.json|- OUT.json`: export a layout's graph."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    if len(args) != 2:
+        print("usage: python -m skills.planner.builder LAYOUT.json|- OUT.json", file=sys.stderr)
+        return 2
+    text = sys.stdin.read() if args[0] == "-" else Path(args[0]).read_text()
+    export_scenes([from_layout(json.loads(text))], args[1])
+    print(f"wrote {args[1]}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -145,10 +145,11 @@ class Planner:
     ) -> Grounded:
         """`ground` with the trace: each argument's grounding and each replan it caused.
 
-        A word the chosen waypoint does not list is a planning error: that waypoint is excluded
-        for the task's place query and the tasks are grounded again (the executor's replanning,
-        before anything runs), so the search moves to the next-best place. A word no waypoint
-        lists cannot be fixed that way and fails at once, as does an ambiguous one.
+        A word the chosen waypoint does not list is a planning error: that waypoint, and every
+        other that cannot ground the word, is excluded for the task's place query and the tasks
+        are grounded again (the executor's replanning, before anything runs), so the search
+        moves to the best place that lists it. A word no waypoint lists cannot be fixed that way
+        and fails at once, as does an ambiguous one.
         """
         start = start if start is not None else SymbolicState()
         avoid = {q: set(ws) for q, ws in (exclude or {}).items()}
@@ -160,11 +161,29 @@ class Planner:
             except _Unlisted as e:
                 if not e.query:
                     raise e.error from None
-                avoid.setdefault(e.query, set()).add(e.node)
-                replans.append(f"{e.error.problems[0]}; replanning {e.query!r} without {e.node}")
+                # One replan, not one per waypoint: every place that cannot ground the word
+                # leaves the search for this query (each excluded node is one the scorer chose).
+                fits = {w.id for w in graph.waypoints if self._fits(e.error.word, w.objects)}
+                avoid.setdefault(e.query, set()).update(
+                    {e.node} | {w.id for w in graph.waypoints} - fits
+                )
+                replans.append(
+                    f"{e.error.problems[0]}; replanning {e.query!r} among the waypoints that "
+                    f"list it: {sorted(fits - avoid[e.query])}"
+                )
             except SearchError as e:
                 why = replans[-1] if replans else ""
                 raise PlanError([f"no waypoint left to ground the tasks: {e}", why]) from None
+
+    def _fits(self, word: str, names: Sequence[str]) -> bool:
+        """Whether some listed name grounds `word` (an ambiguous fit counts: it is there)."""
+        try:
+            self.grounder.resolve(word, names)
+        except UnlistedArgument:
+            return False
+        except AmbiguousArgument:
+            return True
+        return True
 
     def _check_listed_somewhere(
         self, tasks: Sequence[Task], graph: SceneGraph, start: SymbolicState

@@ -211,8 +211,12 @@ def test_unlisted_at_the_chosen_waypoint_replans_elsewhere():
     planner = Planner(RuleDecomposer(), FunctionScorer(scorer))
     r = planner.plan("pick up the red cube", flat(), start=SymbolicState("hallway/door"))
     assert calls(r)[-1] == ("pick", {"object": "red cube"}, "hallway/rug")
-    assert r.replans[0].startswith("'red cube' is not listed at kitchen/corner")
-    assert "kitchen/door" in r.replans[1]  # the kitchen's other waypoint, then the hallway
+    # One replan: every waypoint that cannot ground the word leaves the search at once.
+    assert r.replans == (
+        "'red cube' is not listed at kitchen/corner, which lists 'bin', 'recycling bin' "
+        "(no embedding model given); replanning 'red cube' among the waypoints that "
+        "list it: ['hallway/rug']",
+    )
 
 
 def test_place_names_the_held_object():
