@@ -86,10 +86,10 @@ ROOMS = (
 STANCES = (
     Stance("hallway", "start", 0.0, 0.0),
     Stance("hallway", "kitchen_door", 1.6, 0.4),
-    Stance("hallway", "trash", 2.6, -0.45, station="trash"),
+    Stance("hallway", "trash", 2.6, -0.4, station="trash"),
     Stance("hallway", "living_room_door", 6.1, 0.4),
     Stance("hallway", "door", EAST_FACE - 0.8, 0.2, station="door"),
-    Stance("hallway", "button", EAST_FACE - 0.93, -0.5, station="button"),
+    Stance("hallway", "button", EAST_FACE - 0.93, -0.4, station="button"),
     Stance("kitchen", "door", 1.6, 1.8),
     Stance("kitchen", "bin", 2.2, 2.8, station="bin"),
     Stance("kitchen", "second_bin", 2.2, 4.6, station="second_bin"),

@@ -2,6 +2,7 @@
 through the offline planner and the LLM path, with the error path (replan, then PlanError)."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -289,3 +290,30 @@ def test_check_plan_rejects_unlisted_words():
         "call 1 pick(object='cube') @ hallway/rug: object 'cube' is not listed at hallway/rug "
         "(lists ['red cube', 'paper ball'])"
     ]
+
+
+# ---- the sim house's shipped graph -------------------------------------------------------------
+
+HOUSE_GRAPH = Path(__file__).resolve().parents[3] / "envs" / "scenes" / "house_graph.json"
+
+
+def test_house_plans_use_the_skills_words(offline):
+    house = SceneGraph.load(HOUSE_GRAPH)
+    (trash,) = house.waypoint("hallway/trash").objects
+    start = SymbolicState("hallway/start")
+    r = offline.plan("clean the trash in the hallway", house, start=start)
+    assert calls(r)[:2] == [
+        ("navigate", {}, "hallway/trash"),
+        ("pick", {"object": trash}, "hallway/trash"),
+    ]
+    assert calls(r)[2][2] in ("kitchen/bin", "kitchen/second_bin")
+    assert calls(r)[3][:2] == ("place", {"object": trash, "receptacle": "trash bin"})
+    book = next(o for o in house.waypoint("living_room/shelf").objects if o.endswith("book"))
+    r = offline.plan("put the book on the bookcase's middle shelf", house, start=start)
+    assert calls(r) == [
+        ("navigate", {}, "living_room/shelf"),
+        ("pick", {"object": book}, "living_room/shelf"),
+        ("place", {"object": book, "receptacle": "middle shelf"}, "living_room/shelf"),
+    ]
+    r = offline.plan("press the door opener", house, start=start)
+    assert calls(r)[-1] == ("press_button", {"object": "door button"}, "hallway/button")
