@@ -34,14 +34,7 @@ import numpy as np
 
 from envs import robot
 from envs.scenes import house_layout as layout
-from envs.scenes.base import (
-    Scene,
-    SceneVariant,
-    add_box,
-    body_pos,
-    held,
-    sample_appearance,
-)
+from envs.scenes.base import Scene, SceneVariant, add_box, body_pos, held, sample_appearance
 from envs.scenes.button_press import ButtonPress, ButtonVariant
 from envs.scenes.door_open import DOOR_HEIGHT, DoorOpen, DoorVariant
 from envs.scenes.ground_grasp import GroundGrasp

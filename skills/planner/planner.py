@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Collection, Mapping, Sequence
+from typing import Any
 
 from skills.interface import Precondition, SkillSpec, SymbolicState
 from skills.planner.coarse import Decomposer, LLMDecomposer
@@ -108,30 +109,10 @@ class Planner:
         self.nav_skill = self.registry.navigation_skill()
 
     def ground(
-        self,
-        tasks: Sequence[Task],
-        graph: SceneGraph,
-        *,
-        start: SymbolicState | None = None,
-        exclude: Mapping[str, Collection[str]] | None = None,
-        task_offset: int = 0,
+        self, tasks: Sequence[Task], graph: SceneGraph, **kwargs: Any
     ) -> tuple[tuple[SkillCall, ...], tuple[SearchResult, ...]]:
-        """Skill calls for `tasks` (fine planning), their text arguments grounded in the graph.
-
-        Args:
-          tasks: coarse tasks, in order.
-          graph: the scene graph.
-          start: where the robot is and what it holds.
-          exclude: place query -> waypoint ids not to choose for it (failed there before).
-          task_offset: index of `tasks[0]` in the full task list (stored in `SkillCall.task`).
-
-        Returns:
-          The calls and the searches run (one per distinct query).
-
-        Raises:
-          PlanError: an argument is listed nowhere the search can go, or is ambiguous.
-        """
-        r = self.ground_traced(tasks, graph, start=start, exclude=exclude, task_offset=task_offset)
+        """The calls and searches of `ground_traced` (same arguments), without the trace."""
+        r = self.ground_traced(tasks, graph, **kwargs)
         return r.calls, r.searches
 
     def ground_traced(
@@ -143,13 +124,27 @@ class Planner:
         exclude: Mapping[str, Collection[str]] | None = None,
         task_offset: int = 0,
     ) -> Grounded:
-        """`ground` with the trace: each argument's grounding and each replan it caused.
+        """Skill calls for `tasks` (fine planning), their text arguments grounded in the graph.
 
         A word the chosen waypoint does not list is a planning error: that waypoint, and every
         other that cannot ground the word, is excluded for the task's place query and the tasks
         are grounded again (the executor's replanning, before anything runs), so the search
         moves to the best place that lists it. A word no waypoint lists cannot be fixed that way
         and fails at once, as does an ambiguous one.
+
+        Args:
+          tasks: coarse tasks, in order.
+          graph: the scene graph.
+          start: where the robot is and what it holds.
+          exclude: place query -> waypoint ids not to choose for it (failed there before).
+          task_offset: index of `tasks[0]` in the full task list (stored in `SkillCall.task`).
+
+        Returns:
+          The calls, the searches run (one per distinct query), each argument's grounding and
+          each replan grounding caused.
+
+        Raises:
+          PlanError: an argument is listed nowhere the search can go, or is ambiguous.
         """
         start = start if start is not None else SymbolicState()
         avoid = {q: set(ws) for q, ws in (exclude or {}).items()}

@@ -290,3 +290,20 @@ def test_doorways_and_corridors_are_wide_enough(house):
     for r in layout.ROOMS:
         x0, y0, x1, y1 = r.bounds
         assert min(x1 - x0, y1 - y0) >= 1.2, r.name
+
+
+@pytest.mark.parametrize("split", ["id", "ood"])
+def test_every_variant_fits_its_rooms(split):
+    """Without building: the door opening stays in the hallway's east wall and every object
+    lies in its station's room, for both samplers (the layout is fixed, the scenes vary)."""
+    rooms = {r.name: r.bounds for r in layout.ROOMS}
+    h = House()
+    for seed in range(8):
+        v = h.sample(seed, split)
+        lo, hi = h.door_span(v)
+        assert rooms["hallway"][1] < lo < hi < rooms["hallway"][3], (seed, lo, hi)
+        room_of = {s.station: s.room for s in v.stances if s.station}
+        for station, items in h.listed(v).items():
+            x0, y0, x1, y1 = rooms[room_of[station]]
+            for name, (x, y) in items:
+                assert x0 < x < x1 and y0 < y < y1, (seed, station, name, x, y)
