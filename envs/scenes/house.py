@@ -4,8 +4,9 @@ A hallway, a kitchen with a table and two trash bins, a living room with the boo
 on the floor, and a closet door with its push button (floor plan: `house_layout`). Each station
 is a skill scene's own variant (`make_scene(name).sample(seed, split)`), translated so its robot
 origin lands on the station's standing pose (`placement.translate`), its fixtures built by the
-scene's own builder (a second copy, the spare bin, into a child spec attached under a prefix). So the robot meets exactly what the
-skill was trained on at every stop, and the scenes' success detectors run unchanged.
+scene's own builder (a second copy, the spare bin, into a child spec attached under a name
+prefix). So the robot meets exactly what the skill was trained on at every stop, and the
+scenes' success detectors run unchanged.
 
 Two tasks, as in WildLMa's long-horizon trials, each with detectors per step:
 
@@ -85,6 +86,8 @@ def _button_stance_x(v: ButtonVariant) -> float:
 
 
 def _placed(v: SceneVariant, station: str, prefix: str, objects_at: str | None = None):
+    """`v` with objects renamed by `prefix`, moved to the station's stance (its objects to
+    `objects_at`'s stance if given)."""
     s = layout.stance(station)
     at = layout.stance(objects_at) if objects_at else s
     return translate(rename_objects(v, prefix), s.x, s.y, objects_at=(at.x, at.y))

@@ -148,6 +148,10 @@ def normalise(text: str, *, strip_place: bool = False) -> str:
     return " ".join(singular(w) for w in words if w not in _DROP)
 
 
+def _normalised(phrases: Sequence[str]) -> tuple[str, ...]:
+    return tuple(normalise(p) for p in phrases)
+
+
 def _ends_with(words: list[str], phrase: str) -> bool:
     p = phrase.split()
     return len(p) <= len(words) and words[-len(p) :] == p
@@ -160,9 +164,10 @@ class Grounder:
         """`embed`: texts -> (N, D) unit vectors; None leaves out the embedding rule."""
         self.cfg = cfg if cfg is not None else GroundingConfig()
         self.embed = embed
-        norm = lambda phrases: tuple(normalise(p) for p in phrases)  # noqa: E731
-        self._groups = tuple(norm(g) for g in self.cfg.synonyms)
-        self._cats = tuple((norm(words), norm(members)) for words, members in self.cfg.categories)
+        self._groups = tuple(_normalised(g) for g in self.cfg.synonyms)
+        self._cats = tuple(
+            (_normalised(words), _normalised(members)) for words, members in self.cfg.categories
+        )
 
     def group(self, norm: str) -> str | None:
         """The synonym group of a normalised name (its longest matching suffix), or None."""
