@@ -37,9 +37,9 @@ from skills.planner.plan import PlanError
 # Names of one thing; the first entry names the group in traces. Phrases are normalised.
 SYNONYMS: tuple[tuple[str, ...], ...] = (
     ("trash bin", "bin", "trash can", "garbage bin", "garbage can", "waste bin", "wastebasket",
-     "waste basket", "rubbish bin", "dustbin", "litter bin", "trash bin can"),
+     "waste basket", "rubbish bin", "dustbin", "litter bin"),
     ("recycling bin", "recycle bin", "recycling can", "recycling"),
-    ("shelf", "bookshelf", "bookcase", "shelving", "shelf unit", "rack"),
+    ("shelf", "bookshelf", "bookcase", "shelving", "shelf unit"),
     ("door", "closet door", "cabinet door"),
     ("door button", "button", "push button", "push plate", "door opener", "opener button",
      "wheelchair button", "wheelchair push plate"),
@@ -103,8 +103,9 @@ class GroundingConfig:
     """Thresholds and tables of the resolver.
 
     Attributes:
-      threshold: cosine similarity an embedding match must reach (MiniLM: "couch"/"sofa" 0.86,
-        "soda"/"soda can" 0.81, but "sofa"/"shelf" 0.43).
+      threshold: cosine similarity an embedding match must reach: above what MiniLM gives
+        unrelated furniture ("sofa"/"shelf"), below what it gives a name and its short form
+        ("soda"/"soda can").
       margin: how far the best embedding match must lead the runner-up.
       synonyms: groups of names of one thing.
       categories: (category words, member names) pairs.
