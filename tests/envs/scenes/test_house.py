@@ -307,3 +307,34 @@ def test_every_variant_fits_its_rooms(split):
             x0, y0, x1, y1 = rooms[room_of[station]]
             for name, (x, y) in items:
                 assert x0 < x < x1 and y0 < y < y1, (seed, station, name, x, y)
+
+
+def _touching(model, data):
+    """Names of the non-robot geoms (other than the floor) the robot touches."""
+    robot_root = model.body(robot.TRUNK_BODY).rootid
+    floor = model.geom(robot.FLOOR_GEOM).id
+    out = set()
+    for c in data.contact[: data.ncon]:
+        ours = [model.body_rootid[model.geom_bodyid[g]] == robot_root for g in (c.geom1, c.geom2)]
+        if any(ours) and not all(ours) and floor not in (c.geom1, c.geom2):
+            out.add(model.geom(c.geom2 if ours[0] else c.geom1).name)
+    return out
+
+
+def test_the_robot_stands_at_every_waypoint_as_in_its_scene(house):
+    """Standing at a waypoint, the robot touches only what its station's own scene has it touch
+    at the start (the door scene starts with a finger on the handle), and nothing elsewhere."""
+    h, v, model, data = house
+    sources = {"trash": "trash_pickup", "bin": "trash_pickup", "second_bin": "trash_pickup",
+               "shelf": "shelf_rearrange", "table": "tabletop_grasp", "toys": "ground_grasp",
+               "door": "door_open", "button": "button_press"}  # fmt: skip
+    expected = {}
+    for station, name in sources.items():
+        scene = make_scene(name)
+        expected[station] = _touching(*scene.build(scene.sample(0)))
+    assert expected["door"] == {"door_handle"}
+    for s in v.stances:
+        h.reset(model, data, v)
+        _teleport(model, data, s.x, s.y, s.yaw)
+        assert _touching(model, data) == expected.get(s.station, set()), s.id
+    h.reset(model, data, v)
