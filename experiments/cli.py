@@ -21,9 +21,9 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import typing
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-import typing
 from typing import Annotated, Any, TypeVar
 
 import tyro
@@ -98,10 +98,10 @@ def parse(
     # tyro renders a ValueError of a class it builds as a usage error and exits; for a function
     # it leaves the error to the caller. A one-argument function whose argument has no flag
     # prefix keeps the flags of `cls` and lets its validation errors through.
-    def build(cfg):
-        return cfg
+    def build(config):
+        return config
 
-    build.__annotations__ = {"cfg": Annotated[cls, Flat], "return": cls}
+    build.__annotations__ = {"config": Annotated[cls, Flat], "return": cls}
     build.__defaults__ = (default,)
     return tyro.cli(
         build,
@@ -166,4 +166,3 @@ class ControllerArgs:
         from wbc.controller import make_controller
 
         return make_controller(self.controller, self.checkpoint, self.gain(demo=demo))
-

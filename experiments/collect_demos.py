@@ -11,14 +11,15 @@ with the success flag of the scene's detector; `--only-success` drops failed one
 summary (episodes, expert success rate, frames, disk size; JSON as the last line, also written to
 `<out>/summary.json`) and writes `<out>/contact_sheet.png` (head | wrist frames of a few episodes).
 
-Controllers: `wbc` (the default: wbc.controller.WholeBodyPolicyController on `--checkpoint`, the
-shipped whole-body policy, as the paper collects; its legs, and so the trunk's height and pitch,
-come from the policy, and its arm from the policy's IK arm prior with the learned residual scaled
-by `--arm-residual-gain`, default `wbc.controller.DEMO_ARM_RESIDUAL_GAIN` = 0: the residual made
-`wbc-v4`'s hand sway), `decoupled` (wbc.controller.DecoupledController:
-arm by DLS IK, legs standing; the baseline, and fast), or `module:Class` for any other
-`LowLevelController` (`reset(model, data)`, `__call__(data, command) -> ctrl`). The expert's
-success rate depends on the controller: docs/BENCHMARKS.md has both, per task and split.
+Controllers (`--controller --checkpoint --arm-residual-gain`, `experiments.cli.ControllerArgs`):
+`wbc` (the default: `wbc.controller.WholeBodyPolicyController` on the shipped whole-body policy,
+as the paper collects; its legs, and so the trunk's height and pitch, come from the policy, and
+its arm from the policy's IK arm prior with the learned residual scaled by `--arm-residual-gain`,
+default `wbc.controller.DEMO_ARM_RESIDUAL_GAIN`: the residual makes the hand sway),
+`decoupled` (`wbc.controller.DecoupledController`: arm by DLS IK, legs standing; the baseline,
+and fast), or `module:Class` for any other `LowLevelController` (`reset(model, data)`,
+`__call__(data, command) -> ctrl`). The expert's success rate depends on the controller:
+docs/BENCHMARKS.md has both, per task and split.
 """
 
 from __future__ import annotations
@@ -27,18 +28,22 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported (headless)
 
-import argparse  # noqa: E402
 import dataclasses  # noqa: E402
 import json  # noqa: E402
+import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
+from typing import Annotated, Literal  # noqa: E402
+
+if not __package__:  # `python experiments/collect_demos.py`: the repo root, for `experiments.*`
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
 from envs.render import CameraConfig, CameraRenderer  # noqa: E402
 from envs.scenes import SCENES, make_scene  # noqa: E402
+from experiments.cli import ControllerArgs, Flat, parse  # noqa: E402
 from skills.data import EpisodeData, read_episode, write_episode  # noqa: E402
-from wbc.controller import demo_arm_residual_gain, make_controller  # noqa: E402
 from wbc.teleop.experts import expert_config_for, make_expert  # noqa: E402
 from wbc.teleop.rollout import RolloutConfig, run_episode  # noqa: E402
 
@@ -55,28 +60,24 @@ class CollectConfig:
       out: output folder (default data/demos/<task>_<split>).
       image_size: square camera images [px].
       record_hz: recording and camera rate (divides the 50 Hz control rate).
-      controller: "decoupled", "wbc" or "module:Class".
-      checkpoint: WBC checkpoint folder (controller "wbc").
-      arm_residual_gain: the WBC policy's arm residual on its IK arm prior, scaled
-        (`wbc.controller.WholeBodyPolicyController`; 1: as trained; None:
-        `DEMO_ARM_RESIDUAL_GAIN`, the IK arm alone, under the policy's legs). Controller "wbc"
-        only.
       only_success: do not write failed episodes.
       sheet_episodes: episodes shown in the contact sheet.
+      progress: show a progress bar.
+      control: the low-level controller; its arm residual gain defaults to
+        `DEMO_ARM_RESIDUAL_GAIN` (the IK arm alone, under the policy's legs).
     """
 
     task: str = "tabletop_grasp"
     episodes: int = 50
-    split: str = "id"
+    split: Literal["id", "ood"] = "id"
     seed: int = 0
-    out: str | None = None
+    out: Path | None = None
     image_size: int = 224
     record_hz: float = 25.0
-    controller: str = "wbc"
-    checkpoint: str = "checkpoints/wbc"
-    arm_residual_gain: float | None = None
     only_success: bool = False
     sheet_episodes: int = 4
+    progress: bool = True
+    control: Annotated[ControllerArgs, Flat] = ControllerArgs()
 
     def __post_init__(self):
         if self.task not in SCENES:
@@ -112,7 +113,7 @@ def contact_sheet(paths: list[Path], frames_per_episode: int = 6) -> np.ndarray:
     return np.concatenate(rows, axis=0)
 
 
-def collect(cfg: CollectConfig, progress: bool = True) -> dict:
+def collect(cfg: CollectConfig) -> dict:
     """Run the collection; returns the summary dict."""
     import imageio.v3 as iio
     from rich.progress import (
@@ -124,8 +125,8 @@ def collect(cfg: CollectConfig, progress: bool = True) -> dict:
     )
 
     scene = make_scene(cfg.task)
-    gain = demo_arm_residual_gain(cfg.controller, cfg.arm_residual_gain)
-    controller = make_controller(cfg.controller, cfg.checkpoint, gain)
+    gain = cfg.control.gain(demo=True)
+    controller = cfg.control.make(demo=True)
     expert_cfg = expert_config_for(controller)  # commands in the controller's frame
     out = cfg.out_dir
     out.mkdir(parents=True, exist_ok=True)
@@ -136,7 +137,7 @@ def collect(cfg: CollectConfig, progress: bool = True) -> dict:
     t0 = time.perf_counter()
     columns = (TextColumn(f"{cfg.task} {cfg.split}"), BarColumn(), MofNCompleteColumn(),
                TextColumn("success {task.fields[rate]}"), TimeRemainingColumn())  # fmt: skip
-    with Progress(*columns, disable=not progress) as bar:
+    with Progress(*columns, disable=not cfg.progress) as bar:
         job = bar.add_task("collect", total=cfg.episodes, rate="-")
         for i in range(cfg.episodes):
             seed = cfg.seed + i
@@ -175,7 +176,7 @@ def collect(cfg: CollectConfig, progress: bool = True) -> dict:
     summary = {
         "task": cfg.task,
         "split": cfg.split,
-        "controller": cfg.controller,
+        "controller": cfg.control.controller,
         "arm_residual_gain": gain,
         "episodes_run": cfg.episodes,
         "episodes_written": len(written),
@@ -194,39 +195,9 @@ def collect(cfg: CollectConfig, progress: bool = True) -> dict:
     return summary
 
 
-def main(argv=None) -> dict:
-    p = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    d = CollectConfig()
-    p.add_argument("--task", default=d.task, choices=SCENES)
-    p.add_argument("--episodes", type=int, default=d.episodes)
-    p.add_argument("--split", default=d.split, choices=["id", "ood"])
-    p.add_argument("--seed", type=int, default=d.seed)
-    p.add_argument("--out", default=None)
-    p.add_argument("--image-size", type=int, default=d.image_size)
-    p.add_argument("--record-hz", type=float, default=d.record_hz)
-    p.add_argument("--controller", default=d.controller)
-    p.add_argument("--checkpoint", default=d.checkpoint)
-    p.add_argument(
-        "--arm-residual-gain",
-        type=float,
-        default=d.arm_residual_gain,
-        help="the WBC policy's arm residual on its IK prior, scaled (1: as trained; default "
-        "wbc.controller.DEMO_ARM_RESIDUAL_GAIN); --controller wbc only",
-    )
-    p.add_argument("--only-success", action="store_true")
-    p.add_argument("--no-progress", action="store_true")
-    a = p.parse_args(argv)
-    if a.arm_residual_gain is not None and a.controller != "wbc":
-        p.error(f"--arm-residual-gain applies to --controller wbc only, not {a.controller!r}")
-    cfg = CollectConfig(
-        task=a.task, episodes=a.episodes, split=a.split, seed=a.seed, out=a.out,
-        image_size=a.image_size, record_hz=a.record_hz, controller=a.controller,
-        checkpoint=a.checkpoint, arm_residual_gain=a.arm_residual_gain,
-        only_success=a.only_success,
-    )  # fmt: skip
-    summary = collect(cfg, progress=not a.no_progress)
+def main(argv: list[str] | None = None) -> dict:
+    cfg = parse(CollectConfig, argv, description=__doc__)
+    summary = collect(cfg)
     print(f"episodes {summary['episodes_written']}/{summary['episodes_run']}  "
           f"expert success {summary['expert_success_rate']:.0%}  frames {summary['frames']}  "
           f"disk {summary['disk_mb']} MB  ({summary['wall_s']} s)  -> {summary['out']}")  # fmt: skip

@@ -1,40 +1,65 @@
 """Success rates of the scripted experts through a low-level controller (no cameras, fast).
 
     python experiments/expert_success.py --tasks tabletop_grasp ground_grasp --episodes 10
-    python experiments/expert_success.py --controller wbc --checkpoint checkpoints/wbc --tasks ground_grasp
+    python experiments/expert_success.py --controller wbc --tasks ground_grasp --splits id
 
 For each task and split (I.D., O.O.D.), seeds 0..N-1: sample a scene variant, build it, and run
 one episode of the task's scripted expert through the controller (50 Hz control, C MuJoCo) as
 `experiments/collect_demos.py` does, but without rendering or writing. Prints one JSON line per
 task/split and writes `expert_success.json` into `--out` (default: $OUT or the current folder).
+Controller flags (`--controller --checkpoint --arm-residual-gain`): `experiments.cli.ControllerArgs`.
 """
 
 from __future__ import annotations
 
-import argparse
+import dataclasses
 import json
 import os
 import time
 from collections import Counter
 from pathlib import Path
+from typing import Annotated, Literal
 
 from envs.scenes import SCENES, make_scene
-from wbc.controller import demo_arm_residual_gain, make_controller
+from experiments.cli import ControllerArgs, Flat, parse
 from wbc.teleop.experts import expert_config_for, make_expert
 from wbc.teleop.rollout import RolloutConfig, run_episode
 
 
-def success_rates(
-    task: str,
-    split: str,
-    episodes: int,
-    controller_spec: str,
-    checkpoint: str,
-    arm_residual_gain: float | None = None,
-) -> dict:
+@dataclasses.dataclass(frozen=True)
+class ExpertSuccessConfig:
+    """One sweep of the scripted experts.
+
+    Attributes:
+      tasks: scene names (`envs.scenes.SCENES`).
+      splits: variant splits to run.
+      episodes: episodes per task and split (seeds 0..N-1).
+      out: folder of `expert_success.json` (None: $OUT, else the current folder).
+      control: the low-level controller (`--controller --checkpoint --arm-residual-gain`).
+    """
+
+    tasks: tuple[str, ...] = tuple(SCENES)
+    splits: tuple[Literal["id", "ood"], ...] = ("id", "ood")
+    episodes: int = 10
+    out: Path | None = None
+    control: Annotated[ControllerArgs, Flat] = ControllerArgs(controller="decoupled")
+
+    def __post_init__(self):
+        unknown = [t for t in self.tasks if t not in SCENES]
+        if unknown or not self.tasks:
+            raise ValueError(f"unknown tasks {unknown}; scenes: {', '.join(SCENES)}")
+        if self.episodes < 1:
+            raise ValueError(f"--episodes must be >= 1, got {self.episodes}")
+
+    @property
+    def out_dir(self) -> Path:
+        return self.out or Path(os.environ.get("OUT", "."))
+
+
+def success_rates(task: str, split: str, episodes: int, control: ControllerArgs) -> dict:
     scene = make_scene(task)
-    gain = demo_arm_residual_gain(controller_spec, arm_residual_gain)
-    controller = make_controller(controller_spec, checkpoint, gain)
+    gain = control.gain(demo=True)
+    controller = control.make(demo=True)
     expert_cfg = expert_config_for(controller)  # commands in the controller's frame
     ok = retries = diverged = 0
     fails = []
@@ -61,7 +86,7 @@ def success_rates(
     return {
         "task": task,
         "split": split,
-        "controller": controller_spec,
+        "controller": control.controller,
         "arm_residual_gain": gain,
         "success": ok,
         "episodes": episodes,
@@ -82,37 +107,15 @@ def success_rates(
 
 
 def main(argv: list[str] | None = None) -> list[dict]:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("--tasks", nargs="+", default=list(SCENES), choices=SCENES)
-    p.add_argument("--splits", nargs="+", default=["id", "ood"], choices=["id", "ood"])
-    p.add_argument("--episodes", type=int, default=10)
-    p.add_argument("--controller", default="decoupled", help="decoupled | wbc | module:Class")
-    p.add_argument("--checkpoint", default="checkpoints/wbc")
-    p.add_argument(
-        "--arm-residual-gain",
-        type=float,
-        default=None,
-        help="scale of the WBC policy's arm residual on its IK prior (1: as trained; default: "
-        "the demonstrations' setting, wbc.controller.DEMO_ARM_RESIDUAL_GAIN); --controller wbc "
-        "only",
-    )
-    p.add_argument("--out", default=os.environ.get("OUT", "."))
-    a = p.parse_args(argv)
-    if a.arm_residual_gain is not None and a.controller != "wbc":
-        p.error(f"--arm-residual-gain applies to --controller wbc only, not {a.controller!r}")
-    if a.episodes < 1:
-        p.error(f"--episodes must be >= 1, got {a.episodes}")
+    cfg = parse(ExpertSuccessConfig, argv, description=__doc__)
     rows = []
-    for task in a.tasks:
-        for split in a.splits:
-            row = success_rates(
-                task, split, a.episodes, a.controller, a.checkpoint, a.arm_residual_gain
-            )
+    for task in cfg.tasks:
+        for split in cfg.splits:
+            row = success_rates(task, split, cfg.episodes, cfg.control)
             rows.append(row)
             print(json.dumps(row), flush=True)
-    out = Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "expert_success.json").write_text(json.dumps(rows, indent=2) + "\n")
+    cfg.out_dir.mkdir(parents=True, exist_ok=True)
+    (cfg.out_dir / "expert_success.json").write_text(json.dumps(rows, indent=2) + "\n")
     return rows
 
 

@@ -1,7 +1,7 @@
 """Hold world EE targets through a controller in C MuJoCo, as the grasp experts ask the WBC to.
 
-    python experiments/hold_targets.py checkpoints/wbc --orientation top_down --ee-heights 0.3,0.45,0.6
-    python experiments/hold_targets.py runs/wbc/<run> --controller wbc --out /tmp/hold
+    python experiments/hold_targets.py --reach-orientation top_down --ee-heights 0.3,0.45,0.6
+    python experiments/hold_targets.py --checkpoint runs/wbc/<run> --out /tmp/hold
 
 The grid eval (`experiments/eval_wbc.py`) runs the training model in MJX and holds each EE goal
 in the moving command frame. The experts instead hold a *world* target (the object) and
@@ -11,28 +11,60 @@ script measures that loop: for each reach target of `wbc.evaluate.EvalConfig`'s 
 distances x yaws, fixed in the world at the start pose), zero twist, gripper open, it reports
 the world EE error and sway over the last `--measure-seconds` and the trunk's drift. Writes
 `hold.json` into `--out` and prints a one-line summary.
+
+The grid flags are `EvalConfig`'s own; of them the reach set's apply here (`--ee-heights
+--ee-distances --ee-yaws --reach-orientation --episode-seconds --measure-seconds`), the walk,
+push and mode fields do not. Controller flags: `experiments.cli.ControllerArgs` (default the
+shipped WBC, its arm residual as trained).
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
+import sys
 from pathlib import Path
+from typing import Annotated, Literal
+
+if not __package__:  # `python experiments/hold_targets.py`: the repo root, for `experiments.*`
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import jax.numpy as jnp
 import mujoco
 import numpy as np
 
 from envs import robot
+from experiments.cli import ControllerArgs, Flat, parse
 from wbc.command import Command
-from wbc.controller import command_frame, make_controller
-from wbc.evaluate import REACH_ORIENTATIONS, EvalConfig, reach_targets, window_sway
+from wbc.controller import command_frame
+from wbc.evaluate import EvalConfig, reach_targets, window_sway
 from wbc.task import FALL_HEIGHT, FALL_UPRIGHT, CommandConfig, TaskConfig, WholeBodyEnv
 from wbc.teleop.experts import base_pose, ee_pose, expert_config_for, world_to_command
 from wbc.teleop.transforms import quat_to_mat
 
 CONTROL_HZ = 50.0
+
+
+@dataclasses.dataclass(frozen=True)
+class HoldConfig:
+    """One sweep of held world targets.
+
+    Attributes:
+      collisions: "full": the scenes' robot (self-contacts); "feet": the training env's.
+      solver: "accurate": the scenes' solver; "fast": the training env's (`SolverSettings.fast`).
+      out: folder of `hold.json`.
+      grid: the reach targets and timing (`EvalConfig` validates heights > 0 and
+        0 < measure_seconds <= episode_seconds).
+      control: the low-level controller.
+    """
+
+    collisions: Literal["full", "feet"] = "full"
+    solver: Literal["accurate", "fast"] = "accurate"
+    out: Path = Path(".")
+    grid: Annotated[EvalConfig, Flat] = EvalConfig(
+        ee_heights=(0.3, 0.45, 0.6), reach_orientation="top_down", pushes=False
+    )
+    control: Annotated[ControllerArgs, Flat] = ControllerArgs()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -114,87 +146,45 @@ def summary(results: list[HoldResult]) -> dict:
     }
 
 
-def _floats(text: str) -> tuple[float, ...]:
-    return tuple(float(x) for x in text.split(","))
-
-
 def main(argv: list[str] | None = None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("checkpoint", help="a run folder or checkpoints/wbc")
-    p.add_argument("--controller", default="wbc", help="wbc | decoupled | module:Class")
-    p.add_argument(
-        "--arm-residual-gain",
-        type=float,
-        default=None,
-        help="scale of the WBC policy's arm residual on its IK prior (default 1: as trained); "
-        "--controller wbc only",
-    )
-    p.add_argument("--orientation", default="top_down", choices=REACH_ORIENTATIONS)
-    p.add_argument("--ee-heights", type=_floats, default=(0.3, 0.45, 0.6))
-    p.add_argument("--ee-distances", type=_floats, default=EvalConfig.ee_distances)
-    p.add_argument("--ee-yaws", type=_floats, default=EvalConfig.ee_yaws)
-    p.add_argument("--seconds", type=float, default=6.0)
-    p.add_argument("--measure-seconds", type=float, default=2.0)
-    p.add_argument(
-        "--collisions",
-        default="full",
-        choices=("full", "feet"),
-        help="full: the scenes' robot (self-contacts); feet: the training env's",
-    )
-    p.add_argument(
-        "--solver",
-        default="accurate",
-        choices=("accurate", "fast"),
-        help="accurate: the scenes' solver; fast: the training env's (SolverSettings.fast)",
-    )
-    p.add_argument("--out", default=".")
-    a = p.parse_args(argv)
-    if a.arm_residual_gain is not None and a.controller != "wbc":
-        p.error(f"--arm-residual-gain applies to --controller wbc only, not {a.controller!r}")
-    # EvalConfig validates the grid and the timing (heights > 0, 0 < measure <= seconds).
-    grid = EvalConfig(
-        ee_heights=a.ee_heights,
-        ee_distances=a.ee_distances,
-        ee_yaws=a.ee_yaws,
-        episode_seconds=a.seconds,
-        measure_seconds=a.measure_seconds,
-        pushes=False,
-    )
-    controller = make_controller(a.controller, a.checkpoint, a.arm_residual_gain)
-    solver = robot.SolverSettings.fast() if a.solver == "fast" else robot.SolverSettings()
-    model = robot.load_model(a.collisions, solver=solver)
+    cfg = parse(HoldConfig, argv, description=__doc__)
+    grid, ctl = cfg.grid, cfg.control
+    controller = ctl.make(demo=False)
+    solver = robot.SolverSettings.fast() if cfg.solver == "fast" else robot.SolverSettings()
+    model = robot.load_model(cfg.collisions, solver=solver)
     cmd_cfg = expert_config_for(controller).command  # the frame its commands are in
     # The policy's own env gives the grid's poses; the default task's for other controllers.
     env = getattr(controller, "env", None) or WholeBodyEnv(TaskConfig())
+    orientation, seconds = grid.reach_orientation, grid.episode_seconds
     results = [
         hold_one(
             model,
             controller,
             cmd_cfg,
-            target_rotation(env, t, a.orientation),
+            target_rotation(env, t, orientation),
             t,
-            a.seconds,
-            a.measure_seconds,
+            seconds,
+            grid.measure_seconds,
         )
         for t in map(np.asarray, reach_targets(grid, cmd_cfg.frame_height))
     ]
     out = {
-        "checkpoint": a.checkpoint,
-        "controller": a.controller,
+        "checkpoint": str(ctl.checkpoint),
+        "controller": ctl.controller,
         "arm_residual_gain": getattr(controller, "arm_residual_gain", None),
-        "orientation": a.orientation,
-        "collisions": a.collisions,
-        "solver": a.solver,
-        "seconds": a.seconds,
-        "measure_seconds": a.measure_seconds,
+        "orientation": orientation,
+        "collisions": cfg.collisions,
+        "solver": cfg.solver,
+        "seconds": seconds,
+        "measure_seconds": grid.measure_seconds,
         **summary(results),
         "per_target": [dataclasses.asdict(r) for r in results],
     }
-    Path(a.out).mkdir(parents=True, exist_ok=True)
-    (Path(a.out) / "hold.json").write_text(json.dumps(out, indent=2) + "\n")
+    cfg.out.mkdir(parents=True, exist_ok=True)
+    (cfg.out / "hold.json").write_text(json.dumps(out, indent=2) + "\n")
     print(
-        f"{a.checkpoint} ({a.controller}, {a.orientation}, {a.collisions} collisions, {a.solver} "
-        f"solver, {out['targets']} targets): world EE err "
+        f"{ctl.checkpoint} ({ctl.controller}, {orientation}, {cfg.collisions} collisions, "
+        f"{cfg.solver} solver, {out['targets']} targets): world EE err "
         f"{out['ee_err_cm']['median']:.1f} / {out['ee_err_cm']['p90']:.1f} cm, sway "
         f"{out['sway_cm']['median']:.1f} / {out['sway_cm']['p90']:.1f} cm, base drift "
         f"{out['base_drift_cm']['median']:.1f} / {out['base_drift_cm']['p90']:.1f} cm "

@@ -4,8 +4,14 @@
     python experiments/train_wbc.py --preset smoke    # CPU, < 3 min: checkpoint, metrics, plots, video
     python experiments/train_wbc.py --preset full     # the long GPU schedule
     python experiments/train_wbc.py --resume runs/wbc/<run>   # continue a killed run (same config)
-    python experiments/train_wbc.py --preset full --init-from checkpoints/wbc --reward ee_still=-20
+    python experiments/train_wbc.py --preset full --init-from checkpoints/wbc --task.reward.ee-still -20
         # a new run that starts from a trained policy (fine-tuning with other rewards / commands)
+    python experiments/train_wbc.py --preset smoke --task.mode decoupled --ppo.num-envs 32
+
+`--preset` picks the defaults (`get_config`); every field of `TrainWBCConfig` is then a flag of
+its own, nested configs with their prefix: `--ppo.total-env-steps`, `--task.command.top-down-prob`,
+`--task.randomization.ee-force-max`, ... (`--help` lists them with the preset's values). A run in
+another `--task.mode` than the preset's is named after it (`<name>-<mode>`) unless `--name` is given.
 
 Outputs go to `runs/wbc/<timestamp>-<name>/`: config.json, metrics.jsonl, tb/ (tensorboard),
 checkpoints/ (orbax), plots/*.png, rollout.mp4. Evaluate with `experiments/eval_wbc.py RUN_DIR`.
@@ -16,43 +22,51 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import sys
 import time
 from pathlib import Path
-from typing import Literal, TypeVar
+from typing import Annotated, Literal
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+if not __package__:  # `python experiments/train_wbc.py`: the repo root, for `experiments.*`
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import jax  # noqa: E402
-import tyro  # noqa: E402
 
+from experiments.cli import Flat, parse_with_preset  # noqa: E402
 from wbc import report  # noqa: E402
 from wbc.networks import NetworkConfig  # noqa: E402
 from wbc.ppo.config import PPOConfig, config_from_dict  # noqa: E402
 from wbc.ppo.train import make_policy, train  # noqa: E402
-from wbc.task import (  # noqa: E402
-    Mode,
-    TaskConfig,
-    WholeBodyEnv,
-    make_randomization_fn,
-)
+from wbc.task import TaskConfig, WholeBodyEnv, make_randomization_fn  # noqa: E402
 
 Preset = Literal["default", "smoke", "cpu", "full"]
 
 
 @dataclasses.dataclass(frozen=True)
 class TrainWBCConfig:
-    """One WBC training run."""
+    """One WBC training run.
+
+    Attributes:
+      name: run name (the run folder's suffix).
+      task: the training task.
+      ppo: the trainer (sizes, schedule, networks).
+      run_root: parent of run folders.
+      max_minutes: wall-clock budget from the start (build and compile included); then
+        checkpoint and stop. None: no budget.
+      video: render a rollout video at the end.
+      video_seconds: length of that video [s].
+      init_from: a run directory (or a shipped folder such as checkpoints/wbc) whose policy
+        (params and normaliser) starts this run; None: fresh networks.
+    """
 
     name: str = "wbc"
     task: TaskConfig = TaskConfig()
     ppo: PPOConfig = PPOConfig()
     run_root: str = "runs/wbc"
-    # Wall-clock budget from the start (build + compile included); then checkpoint and stop.
     max_minutes: float | None = None
     video: bool = True
     video_seconds: float = 6.0
-    # A run directory (or a shipped folder such as checkpoints/wbc) whose policy (params and
-    # normaliser) starts this run; None: fresh networks.
     init_from: str | None = None
 
 
@@ -67,7 +81,7 @@ def full() -> TrainWBCConfig:
             # twice the gradient steps per sample; 4 x 5 learned the twist too slowly.
             num_minibatches=8,
             num_updates_per_batch=5,
-            entropy_coef=0.005,  # at 0.01 the action std grew 0.50 -> 0.61 over the first run
+            entropy_coef=0.005,  # at 0.01 the action std grows instead of settling
             total_env_steps=400_000_000,
             eval_interval=50,
             num_eval_envs=256,
@@ -205,88 +219,45 @@ def run(cfg: TrainWBCConfig, *, resume: str | None = None, progress: bool = True
     return run_dir
 
 
-T = TypeVar("T")
-
-
 @dataclasses.dataclass(frozen=True)
 class Args:
-    """Command line of train_wbc."""
+    """Command line of train_wbc: a preset's run config, any of its fields overridden by a flag.
+
+    Attributes:
+      preset: the defaults ("default": "full" on a GPU, "cpu" otherwise); read first.
+      resume: a run directory to continue (its saved task and PPO configs are used).
+      progress: rich progress bar (off: a log line every 10 iterations).
+      run: the run config (flags without a prefix: `--name`, `--ppo.*`, `--task.*`, ...).
+    """
 
     preset: Preset = "default"
-    resume: str | None = None  # a run directory to continue
-    init_from: str | None = None  # a run (or checkpoints/wbc) whose policy starts a new run
-    mode: Mode | None = None  # whole_body | decoupled (arm_only has nothing to learn)
-    num_envs: int | None = None
-    total_env_steps: int | None = None
-    max_minutes: float | None = None
-    seed: int | None = None
-    eval_interval: int | None = None  # 0: no periodic evaluation (saves its compile)
-    name: str | None = None
-    reward: tuple[str, ...] = ()  # RewardScales overrides NAME=VALUE, e.g. tracking_ee_pos_fine=2
-    command: tuple[str, ...] = ()  # CommandConfig number overrides NAME=VALUE, e.g. top_down_prob=1
-    randomization: tuple[str, ...] = ()  # RandomizationConfig overrides, e.g. ee_force_max=20
-    video: bool = True
+    resume: str | None = None
     progress: bool = True
+    run: Annotated[TrainWBCConfig, Flat] = TrainWBCConfig()
+
+    def __post_init__(self):
+        if self.run.init_from is not None and self.resume is not None:
+            raise ValueError("--init-from starts a new run; --resume continues one: pass only one")
 
 
-def override_scalars(config: T, items: tuple[str, ...], flag: str) -> T:
-    """`config` (a frozen dataclass) with each "NAME=VALUE" of `items` applied to its number fields.
+PRESETS = {p: (lambda p=p: Args(run=get_config(p))) for p in ("default", "smoke", "cpu", "full")}
 
-    Unknown names, non-number fields and bad values raise a ValueError that names `flag`.
-    """
-    known = {
-        f.name
-        for f in dataclasses.fields(config)
-        if isinstance(getattr(config, f.name), (int, float))
-        and not isinstance(getattr(config, f.name), bool)
-    }
-    over = {}
-    for item in items:
-        name, sep, value = item.partition("=")
-        if not sep or name not in known:
-            raise ValueError(
-                f"{flag} {item!r}: expected NAME=VALUE with NAME one of {sorted(known)}"
-            )
-        try:
-            over[name] = float(value)
-        except ValueError:
-            raise ValueError(f"{flag} {item!r}: {value!r} is not a number") from None
-    return dataclasses.replace(config, **over)
+
+def parse_args(argv: list[str] | None = None) -> Args:
+    return parse_with_preset(Args, PRESETS, argv, description=__doc__)
+
+
+def run_config(args: Args) -> TrainWBCConfig:
+    """The run's config: `args.run`, named after its mode where only the mode left the preset's."""
+    cfg, base = args.run, get_config(args.preset)
+    if cfg.task.mode != base.task.mode and cfg.name == base.name:
+        cfg = dataclasses.replace(cfg, name=f"{cfg.name}-{cfg.task.mode}")
+    return cfg
 
 
 def main(args: Args) -> Path:
-    cfg = get_config(args.preset)
-    ppo_over = {
-        k: v
-        for k, v in (
-            ("num_envs", args.num_envs),
-            ("total_env_steps", args.total_env_steps),
-            ("seed", args.seed),
-            ("eval_interval", args.eval_interval),
-        )
-        if v is not None
-    }
-    if ppo_over:
-        cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, **ppo_over))
-    if args.mode is not None:
-        cfg = dataclasses.replace(
-            cfg, task=dataclasses.replace(cfg.task, mode=args.mode), name=f"{cfg.name}-{args.mode}"
-        )
-    # --reward / --command / --randomization NAME=VALUE: numbers of the TaskConfig field so named.
-    for field in ("reward", "command", "randomization"):
-        items = getattr(args, field)
-        if items:
-            section = override_scalars(getattr(cfg.task, field), items, f"--{field}")
-            cfg = dataclasses.replace(cfg, task=dataclasses.replace(cfg.task, **{field: section}))
-    if args.name:
-        cfg = dataclasses.replace(cfg, name=args.name)
-    if args.init_from is not None and args.resume is not None:
-        raise ValueError("--init-from starts a new run; --resume continues one: pass only one")
-    cfg = dataclasses.replace(
-        cfg, max_minutes=args.max_minutes, video=args.video, init_from=args.init_from
-    )
-    return run(cfg, resume=args.resume, progress=args.progress)
+    return run(run_config(args), resume=args.resume, progress=args.progress)
 
 
 if __name__ == "__main__":
-    main(tyro.cli(Args))
+    main(parse_args())

@@ -12,7 +12,6 @@ def test_holds_a_world_target_and_writes_the_summary(tmp_path):
     # The standing IK arm (no policy to load): one top-down target 0.45 m ahead of the arm base
     # at table height, held 1.5 s.
     argv = [
-        "checkpoints/wbc",
         "--controller",
         "decoupled",
         "--ee-heights",
@@ -21,7 +20,7 @@ def test_holds_a_world_target_and_writes_the_summary(tmp_path):
         "0.45",
         "--ee-yaws",
         "0",
-        "--seconds",
+        "--episode-seconds",
         "1.5",
         "--measure-seconds",
         "0.5",
@@ -35,7 +34,7 @@ def test_holds_a_world_target_and_writes_the_summary(tmp_path):
     # Fixed in the world at the start: the arm base (0.3 m ahead of the trunk) + 0.45 m, 0.45 m up.
     np.testing.assert_allclose(row["target"][1:], [0.0, 0.45], atol=1e-3)
     assert 0.7 < row["target"][0] < 0.8
-    assert 0.0 < row["ee_err"] < 0.05  # reached within 5 cm (2.1 cm measured)
+    assert 0.0 < row["ee_err"] < 0.05  # reached within 5 cm
     assert out["ee_err_cm"]["median"] == pytest.approx(100 * row["ee_err"], abs=0.01)
 
 
@@ -43,10 +42,9 @@ def test_bad_timing_is_a_clear_error(tmp_path):
     with pytest.raises(ValueError, match="measure_seconds"):
         main(
             [
-                "checkpoints/wbc",
                 "--controller",
                 "decoupled",
-                "--seconds",
+                "--episode-seconds",
                 "1",
                 "--measure-seconds",
                 "2",

@@ -9,7 +9,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from experiments.collect_demos import CollectConfig, collect  # noqa: E402
+from experiments.cli import ControllerArgs  # noqa: E402
+from experiments.collect_demos import CollectConfig, collect, main  # noqa: E402
 from skills.data import END_FRAMES, EpisodeFormatError, read_episode  # noqa: E402
 from wbc.command import COMMAND_SIZE  # noqa: E402
 
@@ -19,9 +20,10 @@ def collected(tmp_path_factory):
     out = tmp_path_factory.mktemp("demos")
     # The decoupled baseline: the file layout is the point here, not the learned policy (the WBC
     # is the default; its forward pass runs in tests/wbc/test_controller.py).
-    cfg = CollectConfig(task="tabletop_grasp", episodes=2, split="id", out=str(out), image_size=32,
-                        record_hz=10.0, sheet_episodes=2, controller="decoupled")  # fmt: skip
-    return out, collect(cfg, progress=False)
+    cfg = CollectConfig(task="tabletop_grasp", episodes=2, split="id", out=out, image_size=32,
+                        record_hz=10.0, sheet_episodes=2, progress=False,
+                        control=ControllerArgs(controller="decoupled"))  # fmt: skip
+    return out, collect(cfg)
 
 
 def test_tiny_collection_writes_readable_episodes(collected):
@@ -52,3 +54,21 @@ def test_truncated_episode_is_rejected(collected, tmp_path):
     bad.write_bytes(data[: len(data) // 3])
     with pytest.raises(EpisodeFormatError, match="episode_0.hdf5"):
         read_episode(bad)
+
+
+def test_cli_flags_build_the_config(monkeypatch, tmp_path):
+    """The flags are `CollectConfig`'s fields and `ControllerArgs`'; the run gets that config."""
+    seen = []
+    monkeypatch.setattr(
+        "experiments.collect_demos.collect", lambda cfg: seen.append(cfg) or {"cfg": cfg}
+    )
+    argv = ["--task", "door_open", "--split", "ood", "--episodes", "3", "--out", str(tmp_path)]
+    argv += ["--controller", "decoupled", "--no-progress", "--only-success"]
+    with pytest.raises(KeyError):  # the stand-in summary has no counts to print
+        main(argv)
+    (cfg,) = seen
+    assert (cfg.task, cfg.split, cfg.episodes, cfg.out) == ("door_open", "ood", 3, tmp_path)
+    assert cfg.control == ControllerArgs(controller="decoupled")
+    assert not cfg.progress and cfg.only_success
+    with pytest.raises(ValueError, match="unknown task"):
+        main(["--task", "no_such_scene"])

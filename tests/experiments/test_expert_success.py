@@ -25,7 +25,8 @@ def test_counts_successes_and_sums_the_expert_event_log(tmp_path):
     assert row["arm_residual_gain"] is None  # the decoupled arm has no residual
 
 
-def test_names_an_arm_residual_gain_given_to_the_decoupled_arm(capsys):
-    with pytest.raises(SystemExit):
+def test_names_an_arm_residual_gain_given_to_the_decoupled_arm():
+    with pytest.raises(ValueError, match="--arm-residual-gain applies to --controller wbc only"):
         main(["--controller", "decoupled", "--arm-residual-gain", "0.5", "--episodes", "1"])
-    assert "--arm-residual-gain applies to --controller wbc only" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="--episodes must be >= 1"):
+        main(["--episodes", "0"])
