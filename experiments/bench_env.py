@@ -1,7 +1,7 @@
 """Raw whole-body env throughput: control steps/s (and physics steps/s) for N vmapped envs.
 
     python experiments/bench_env.py --num-envs 1024 --steps 100        # one JSON line per N
-    python experiments/bench_env.py --num-envs 1024,4096,8192 --json   # GPU sweep
+    python experiments/bench_env.py --num-envs 1024 4096 8192           # GPU sweep (or 1024,4096,8192)
     python experiments/bench_env.py --num-envs 8192 --ls-iterations 8,2  # solver settings sweep
     python experiments/bench_env.py --num-envs 8192 --sim-dt 0.005,0.01  # 4 vs 2 substeps
 
@@ -18,32 +18,47 @@ import itertools
 import json
 import os
 import platform
+import sys
 import time
+from pathlib import Path
+
+if not __package__:  # `python experiments/bench_env.py`: the repo root, for `experiments.*`
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import jax
 import jax.numpy as jnp
-import tyro
 
-from wbc.task import TaskConfig, WholeBodyEnv, make_randomization_fn
+from experiments.cli import parse
+from wbc.task import Mode, TaskConfig, WholeBodyEnv, make_randomization_fn
 
 
 @dataclasses.dataclass(frozen=True)
 class Args:
-    num_envs: str = "256"  # comma-separated env counts
-    steps: int = 50  # control steps per timed call (lax.scan)
+    """Command line of bench_env; every list flag sweeps (the product of all of them is timed).
+
+    Attributes:
+      num_envs: env counts.
+      steps: control steps per timed call (`lax.scan`).
+      repeats: timed calls per setting (the best is reported).
+      mode: the task's mode.
+      physics_only: time only the `mjx.step` substeps (task code excluded).
+      out: also append the JSON lines here (None: `$OUT/bench_env.jsonl` if $OUT is set).
+      ls_iterations: solver line-search caps (None: the training task's); docs/SOLVER_FIDELITY.md
+        says which settings keep the trajectories.
+      iterations: solver iteration counts (None: the training task's).
+      sim_dt: physics timesteps [s] (None: the task's, 4 substeps per 20 ms control step); 0.01
+        is 2 substeps, whose trajectories SOLVER_FIDELITY.md compares.
+    """
+
+    num_envs: tuple[int, ...] = (256,)
+    steps: int = 50
     repeats: int = 3
-    mode: str = "whole_body"
-    json: bool = True
-    physics_only: bool = False  # time only the mjx.step substeps (task code excluded)
-    out: str | None = None  # also append JSON lines here (default: $OUT/bench_env.jsonl if set)
-    # comma-separated solver line-search caps (default: the training task's); see
-    # docs/SOLVER_FIDELITY.md for which settings keep the trajectories
-    ls_iterations: str | None = None
-    # comma-separated solver iteration counts (default: the training task's)
-    iterations: str | None = None
-    # comma-separated physics timesteps [s] (default: the task's 0.005, 4 substeps per 20 ms
-    # control step); 0.01 is 2 substeps, whose trajectories SOLVER_FIDELITY.md compares
-    sim_dt: str | None = None
+    mode: Mode = "whole_body"
+    physics_only: bool = False
+    out: str | None = None
+    ls_iterations: tuple[int, ...] | None = None
+    iterations: tuple[int, ...] | None = None
+    sim_dt: tuple[float, ...] | None = None
 
 
 def bench(
@@ -105,15 +120,11 @@ def bench(
     }
 
 
-def _csv(text: str | None, cast, default) -> list:
-    return [cast(x) for x in text.split(",")] if text else [default]
-
-
 def main(args: Args) -> list[dict]:
-    base = TaskConfig(mode=args.mode)  # type: ignore[arg-type]
-    caps = _csv(args.ls_iterations, int, base.solver.ls_iterations)
-    iterations = _csv(args.iterations, int, base.solver.iterations)
-    sim_dts = _csv(args.sim_dt, float, base.sim_dt)
+    base = TaskConfig(mode=args.mode)
+    caps = args.ls_iterations or (base.solver.ls_iterations,)
+    iterations = args.iterations or (base.solver.iterations,)
+    sim_dts = args.sim_dt or (base.sim_dt,)
     out = args.out or (
         os.path.join(os.environ["OUT"], "bench_env.jsonl") if "OUT" in os.environ else None
     )
@@ -121,7 +132,7 @@ def main(args: Args) -> list[dict]:
     for sim_dt, iters, cap in itertools.product(sim_dts, iterations, caps):
         solver = dataclasses.replace(base.solver, iterations=iters, ls_iterations=cap)
         env = WholeBodyEnv(dataclasses.replace(base, solver=solver, sim_dt=sim_dt))
-        for n in [int(x) for x in args.num_envs.split(",")]:
+        for n in args.num_envs:
             r = bench(env, n, args.steps, args.repeats, args.physics_only)
             results.append(r)
             print(json.dumps(r), flush=True)
@@ -132,4 +143,4 @@ def main(args: Args) -> list[dict]:
 
 
 if __name__ == "__main__":
-    main(tyro.cli(Args))
+    main(parse(Args, description=__doc__))

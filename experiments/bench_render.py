@@ -2,6 +2,7 @@
 
     python experiments/bench_render.py --json                     # all scenes, 224x224 and 128x128
     python experiments/bench_render.py --json --sizes 224x224 --depth --frames 100
+    python experiments/bench_render.py --scenes tabletop_grasp door_open --sizes 128x128 96x96
 
 Prints one JSON object (also written to $OUT/bench_render.json when $OUT is set): per scene and
 size, camera images/s (`images_per_s`: one image = one camera, RGB), camera sets/s
@@ -20,25 +21,62 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported (headless)
 
-import argparse  # noqa: E402
+import dataclasses  # noqa: E402
 import datetime  # noqa: E402
 import json  # noqa: E402
 import platform  # noqa: E402
+import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
+from typing import Literal  # noqa: E402
+
+if not __package__:  # `python experiments/bench_render.py`: the repo root, for `experiments.*`
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import mujoco  # noqa: E402
 
 from envs.render import CameraConfig, CameraRenderer  # noqa: E402
 from envs.scenes import SCENES, make_scene  # noqa: E402
+from experiments.cli import parse  # noqa: E402
 
 
 def parse_size(s: str) -> tuple[int, int]:
+    """(width, height) of a "WxH" size, e.g. "224x224"."""
     try:
         w, h = (int(x) for x in s.lower().split("x"))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"size must look like 224x224, got {s!r}") from None
+        raise ValueError(f"size must look like 224x224, got {s!r}") from None
     return w, h
+
+
+@dataclasses.dataclass(frozen=True)
+class RenderBenchConfig:
+    """One rendering benchmark.
+
+    Attributes:
+      scenes: scene names (`envs.scenes.SCENES`).
+      sizes: camera image sizes, "WxH".
+      frames: camera sets timed per scene and size.
+      split: the scene variants' split.
+      depth: also render depth.
+      json: print only the JSON result.
+    """
+
+    scenes: tuple[str, ...] = tuple(SCENES)
+    sizes: tuple[str, ...] = ("224x224", "128x128")
+    frames: int = 60
+    split: Literal["id", "ood"] = "id"
+    depth: bool = False
+    json: bool = False
+
+    def __post_init__(self):
+        unknown = [s for s in self.scenes if s not in SCENES]
+        if unknown:
+            raise ValueError(f"unknown scenes {unknown}; scenes: {', '.join(SCENES)}")
+        if self.frames < 1:
+            raise ValueError("--frames must be >= 1")
+        for size in self.sizes:
+            parse_size(size)
 
 
 def bench_scene(name: str, size: tuple[int, int], frames: int, depth: bool, split: str) -> dict:
@@ -76,22 +114,11 @@ def bench_scene(name: str, size: tuple[int, int], frames: int, depth: bool, spli
     }
 
 
-def main(argv=None) -> dict:
-    p = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    p.add_argument("--scenes", nargs="*", default=list(SCENES), choices=SCENES)
-    p.add_argument("--sizes", nargs="*", type=parse_size, default=[(224, 224), (128, 128)])
-    p.add_argument("--frames", type=int, default=60, help="camera sets timed per scene and size")
-    p.add_argument("--split", default="id", choices=["id", "ood"])
-    p.add_argument("--depth", action="store_true", help="also render depth")
-    p.add_argument("--json", action="store_true", help="print only the JSON result")
-    args = p.parse_args(argv)
-    if args.frames < 1:
-        p.error("--frames must be >= 1")
+def main(argv: list[str] | None = None) -> dict:
+    args = parse(RenderBenchConfig, argv, description=__doc__)
     rows = []
     for name in args.scenes:
-        for size in args.sizes:
+        for size in map(parse_size, args.sizes):
             row = bench_scene(name, size, args.frames, args.depth, args.split)
             rows.append(row)
             if not args.json:

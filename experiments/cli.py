@@ -86,14 +86,14 @@ def parse(
     Args:
       cls: the script's config or `Args` dataclass.
       argv: the arguments, without the program name.
-      default: the instance whose values are the flags' defaults (None: `cls()`).
+      default: the instance whose values are the flags' defaults (None: the field defaults;
+        `tyro.MISSING` in a field keeps it required).
       description: the `--help` text (the script's docstring).
 
     Returns:
       The parsed instance. Its own `__post_init__` raises `ValueError` to the caller; errors in
       nested configs and unparseable flags exit 2 through tyro with the message.
     """
-    default = cls() if default is None else default
 
     # tyro renders a ValueError of a class it builds as a usage error and exits; for a function
     # it leaves the error to the caller. A one-argument function whose argument has no flag
@@ -102,7 +102,8 @@ def parse(
         return config
 
     build.__annotations__ = {"config": Annotated[cls, Flat], "return": cls}
-    build.__defaults__ = (default,)
+    if default is not None:
+        build.__defaults__ = (default,)
     return tyro.cli(
         build,
         args=None if argv is None else list(argv),

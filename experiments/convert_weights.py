@@ -22,11 +22,15 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import sys
 from pathlib import Path
 
-import numpy as np
-import tyro
+if not __package__:  # `python experiments/convert_weights.py`: the repo root, for `experiments.*`
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+import numpy as np
+
+from experiments.cli import parse
 from skills.encoders import EncoderConfig, convert_state_dict, params_fingerprint
 from skills.encoders.api import DEFAULT_VARIANT
 from skills.encoders.checkpoints import read_state_dict, save_params
@@ -103,4 +107,4 @@ def main(cfg: ConvertConfig) -> None:
 
 
 if __name__ == "__main__":
-    main(tyro.cli(ConvertConfig, default=get_config()))
+    main(parse(ConvertConfig, default=get_config(), description=__doc__))

@@ -1,38 +1,43 @@
 """Evaluate a trained WBC over the fixed command grid in whole_body, decoupled and arm_only modes.
 
     python experiments/eval_wbc.py runs/wbc/<run>                      # the full grid
-    python experiments/eval_wbc.py runs/wbc/<run> --smoke              # tiny grid (CPU, tests)
+    python experiments/eval_wbc.py runs/wbc/<run> --preset smoke       # tiny grid (CPU, tests)
     python experiments/eval_wbc.py runs/wbc/<run> --decoupled-run runs/wbc/<decoupled run>
     python experiments/eval_wbc.py runs/wbc/<run> --json --out $OUT/eval   # on the GPU machine
-    python experiments/eval_wbc.py checkpoints/wbc --orientation top_down --ee-heights 0.3,0.45,0.6 \
-        --modes whole_body decoupled --out /tmp/eval_top_down   # the tabletop grasp's hand pose
+    python experiments/eval_wbc.py checkpoints/wbc --reach-orientation top_down \
+        --ee-heights 0.3,0.45,0.6 --modes whole_body decoupled --out /tmp/eval_top_down
+        # the tabletop grasp's hand pose
 
 Writes `eval.json`, `eval.md` (the table) and `workspace.png` (reached vs commanded EE height)
-into `RUN_DIR/eval/` (or `--out`) and prints the table (or, with `--json`, the JSON). The grid and
-the metric definitions are in `wbc/evaluate.py`. Without `--decoupled-run` the decoupled mode
-stands its legs (zero leg actions) while the arm tracks by IK.
-
-Argparse rather than tyro: this runs on the GPU machine, which has no tyro.
+into `RUN_DIR/eval/` (or `--out`) and prints the table (or, with `--json`, the JSON). The grid
+flags (`--ee-heights --modes --envs-per-point --seed ...`) are `wbc.evaluate.EvalConfig`'s fields,
+with the metric definitions in `wbc/evaluate.py`; `--preset smoke` starts them from
+`EvalConfig().smoke()`. Without `--decoupled-run` the decoupled mode stands its legs (zero leg
+actions) while the arm tracks by IK.
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Annotated, Literal
 
+if not __package__:  # `python experiments/eval_wbc.py`: the repo root, for `experiments.*`
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import tyro
+
+from experiments.cli import Flat, parse_with_preset
 from wbc.evaluate import (
-    REACH_ORIENTATIONS,
     EvalConfig,
     evaluate_run,
     markdown_table,
     result_to_dict,
     write_report,
 )
-from wbc.task import MODES
 
 
 def _git_commit() -> str | None:
@@ -49,46 +54,47 @@ def _git_commit() -> str | None:
     return out.stdout.strip() or None
 
 
-def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("run_dir", type=Path, help="a whole_body run directory of train_wbc")
-    p.add_argument("--decoupled-run", type=Path, default=None, help="a decoupled-mode run")
-    p.add_argument("--smoke", action="store_true", help="tiny grid (EvalConfig().smoke())")
-    p.add_argument("--json", action="store_true", help="print the result JSON, not the table")
-    p.add_argument("--out", type=Path, default=None, help="output folder (default RUN_DIR/eval)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--envs-per-point", type=int, default=None)
-    p.add_argument(
-        "--orientation",
-        choices=REACH_ORIENTATIONS,
-        default=None,
-        help="the reach set's EE orientation (EvalConfig.reach_orientation; default pointing)",
-    )
-    p.add_argument(
-        "--ee-heights",
-        type=_heights,
-        default=None,
-        help="comma-separated world heights [m] of the reach targets (default: the grid's)",
-    )
-    p.add_argument("--modes", nargs="+", choices=MODES, default=None, help="default: all three")
-    p.add_argument(
-        "--arm-residual-gain",
-        type=float,
-        default=1.0,
-        help="scale of the whole_body policy's arm residual on its IK prior (1: as trained)",
-    )
-    return p.parse_args(argv)
+@dataclasses.dataclass(frozen=True)
+class Args:
+    """Command line of eval_wbc.
+
+    Attributes:
+      run_dir: a whole_body run directory of train_wbc (or the shipped checkpoints/wbc).
+      preset: the grid's defaults: "default" (the reported evaluation) or "smoke" (tiny); read
+        before the grid flags.
+      decoupled_run: a decoupled-mode run for the decoupled mode (None: legs stand).
+      json: print the result JSON, not the table.
+      out: output folder (None: RUN_DIR/eval).
+      arm_residual_gain: scale of the whole_body policy's arm residual on its IK prior (1: as
+        trained).
+      grid: the evaluation grid and rollout settings.
+    """
+
+    run_dir: tyro.conf.Positional[Path]
+    preset: Literal["default", "smoke"] = "default"
+    decoupled_run: Path | None = None
+    json: bool = False
+    out: Path | None = None
+    arm_residual_gain: float = 1.0
+    grid: Annotated[EvalConfig, Flat] = EvalConfig()
 
 
-def _heights(text: str) -> tuple[float, ...]:
-    try:
-        return tuple(float(x) for x in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not comma-separated numbers: {text!r}") from None
+PRESETS = {
+    "default": lambda: Args(run_dir=tyro.MISSING),
+    "smoke": lambda: Args(run_dir=tyro.MISSING, grid=EvalConfig().smoke()),
+}
+
+
+def parse_args(argv: list[str] | None = None) -> Args:
+    return parse_with_preset(Args, PRESETS, argv, description=__doc__)
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = parse_args(argv)
+    try:
+        args = parse_args(argv)
+    except ValueError as e:  # EvalConfig's own checks
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     for name, d in (("RUN_DIR", args.run_dir), ("--decoupled-run", args.decoupled_run)):
         if d is None:
             continue
@@ -102,19 +108,10 @@ def main(argv: list[str] | None = None) -> int:
                 file=sys.stderr,
             )
             return 2
-    cfg = EvalConfig().smoke() if args.smoke else EvalConfig()
-    cfg = dataclasses.replace(cfg, seed=args.seed)
-    overrides = {
-        "envs_per_point": args.envs_per_point,
-        "reach_orientation": args.orientation,
-        "ee_heights": args.ee_heights,
-        "modes": tuple(args.modes) if args.modes else None,
-    }
     try:
-        cfg = dataclasses.replace(cfg, **{k: v for k, v in overrides.items() if v is not None})
         result = evaluate_run(
             args.run_dir,
-            cfg,
+            args.grid,
             decoupled_run=args.decoupled_run,
             arm_residual_gain=args.arm_residual_gain,
         )

@@ -3,7 +3,7 @@
     python experiments/plan.py "clean the trash in the hallway"                 # offline, sample home
     python experiments/plan.py "clean the trash in the hallway" --graph scene.json
     python experiments/plan.py "rearrange the shelf: put the book and the toy car from the living room bookshelf onto the office shelf"
-    python experiments/plan.py "bring me something to drink" --llm http://127.0.0.1:8000/v1 --model qwen2.5-7b-instruct
+    python experiments/plan.py "bring me something to drink" --llm http://127.0.0.1:8000/v1 --model qwen2.5-7b-instruct --beam-width 2
     python experiments/plan.py "clean the trash in the hallway" --json          # the plan as JSON
     python experiments/plan.py "clean the trash in the hallway" --simulate --start hallway/entrance
 
@@ -21,12 +21,18 @@ kitchen/bin, place(trash, trash bin).
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
+if not __package__:  # `python experiments/plan.py`: the repo root, for `experiments.*`
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import tyro
+
+from experiments.cli import parse
 from skills.interface import KinematicBase, SymbolicState
 from skills.planner.executor import PlanExecutor
 from skills.planner.fine import SearchError
@@ -56,7 +62,7 @@ class PlanExperimentConfig:
       simulate: execute on a kinematic base (navigation real, manipulation stand-ins).
     """
 
-    instruction: str = "clean the trash in the hallway"
+    instruction: tyro.conf.Positional[str]
     graph: str = ""
     llm: str = ""
     model: str = "gpt-4o-mini"
@@ -76,26 +82,8 @@ class PlanExperimentConfig:
             raise ValueError("--simulate needs --start <waypoint id> (where the robot stands)")
 
 
-def get_config(argv: Sequence[str] | None = None) -> PlanExperimentConfig:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("instruction")
-    p.add_argument("--graph", default="", help="scene-graph JSON (default: the sample home graph)")
-    p.add_argument(
-        "--llm",
-        default="",
-        metavar="URL",
-        help="OpenAI-compatible base URL, e.g. http://127.0.0.1:8000/v1",
-    )
-    p.add_argument("--model", default=PlanExperimentConfig.model)
-    p.add_argument("--api-key-env", default=PlanExperimentConfig.api_key_env)
-    p.add_argument(
-        "--timeout", type=float, default=PlanExperimentConfig.timeout_s, dest="timeout_s"
-    )
-    p.add_argument("--beam", type=int, default=0, dest="beam_width")
-    p.add_argument("--start", default="", help="waypoint id the robot starts at")
-    p.add_argument("--json", action="store_true")
-    p.add_argument("--simulate", action="store_true")
-    return PlanExperimentConfig(**vars(p.parse_args(argv)))
+def parse_args(argv: Sequence[str] | None = None) -> PlanExperimentConfig:
+    return parse(PlanExperimentConfig, argv, description=__doc__)
 
 
 def make_planner(cfg: PlanExperimentConfig) -> Planner:
@@ -132,7 +120,7 @@ def _stand_in(spec):
 
 def main(argv: Sequence[str] | None = None) -> int:
     try:
-        return run(get_config(argv))
+        return run(parse_args(argv))
     except (SceneGraphError, PlanError, SearchError, LLMError, FileNotFoundError, ValueError) as e:
         print(f"plan.py: {type(e).__name__}: {e}", file=sys.stderr)
         return 2

@@ -1,6 +1,7 @@
 """Solver-settings fidelity: fast training settings vs MuJoCo's defaults on the same motions.
 
-    python experiments/solver_fidelity.py            # prints a markdown table and JSON lines
+    python experiments/solver_fidelity.py                    # prints a markdown table and JSON lines
+    python experiments/solver_fidelity.py --motions trot     # one motion
 
 Motions (open loop, 50 Hz targets, 4 substeps of 5 ms unless a row names another timestep,
 feet-only contacts as in training):
@@ -15,7 +16,14 @@ column checks MJX itself at the training settings against C MuJoCo at the same s
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import sys
+from pathlib import Path
+from typing import Literal
+
+if not __package__:  # `python experiments/solver_fidelity.py`: the repo root, for `experiments.*`
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import jax
 import mujoco
@@ -23,6 +31,7 @@ import numpy as np
 from mujoco import mjx
 
 from envs import robot
+from experiments.cli import parse
 
 MOTION_SECONDS = 5.0
 CONTROL_DT = 0.02
@@ -39,6 +48,20 @@ SETTINGS = {
     "default 2.5 ms (100/50)": (100, 50, 0.0025),
     "train 10 ms (4/8)": (4, 8, 0.01),
 }
+
+
+Motion = Literal["stand", "trot", "arm_swing"]
+
+
+@dataclasses.dataclass(frozen=True)
+class FidelityConfig:
+    """Which motions the sweep runs.
+
+    Attributes:
+      motions: the open-loop motions to compare (every row of `SETTINGS` runs each).
+    """
+
+    motions: tuple[Motion, ...] = ("stand", "trot", "arm_swing")
 
 
 def targets(motion: str, t: float, ctrl0: np.ndarray) -> np.ndarray:
@@ -108,9 +131,10 @@ def run_mjx(
     return np.asarray(base), np.asarray(ees)
 
 
-def main() -> list[dict]:
+def main(cfg: FidelityConfig | None = None) -> list[dict]:
+    cfg = cfg or FidelityConfig()
     rows = []
-    for motion in ("stand", "trot", "arm_swing"):
+    for motion in cfg.motions:
         ref_it, ref_ls, ref_dt = REFERENCE
         ref_base, ref_ee = run_c(ref_it, ref_ls, motion, ref_dt)
         for name, (it, ls, dt) in SETTINGS.items():
@@ -146,4 +170,4 @@ def main() -> list[dict]:
 
 
 if __name__ == "__main__":
-    main()
+    main(parse(FidelityConfig, description=__doc__))

@@ -19,7 +19,6 @@ All flags: `--help`; nested policy / optimiser fields are `--act.*` and `--train
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import sys
@@ -27,9 +26,13 @@ import time
 from pathlib import Path
 from typing import Any, Literal
 
+if not __package__:  # `python experiments/train_skill.py`: the repo root, for `experiments.*`
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
 import jax
 import numpy as np
 
+from experiments.cli import parse_with_preset
 from skills.act.backbone import load_backbone
 from skills.act.checkpoint import (
     CheckpointError,
@@ -190,16 +193,12 @@ def get_config(preset: Preset = "default") -> TrainSkillConfig:
     raise ValueError(f"unknown preset {preset!r}; expected 'default' or 'smoke'")
 
 
-def parse_args(argv: list[str] | None = None) -> TrainSkillConfig:
-    """tyro CLI over `TrainSkillConfig`, starting from `--preset`'s defaults."""
-    import tyro
+PRESETS = {p: (lambda p=p: get_config(p)) for p in ("default", "smoke")}
 
-    pre = argparse.ArgumentParser(add_help=False)
-    pre.add_argument("--preset", default="default", choices=["default", "smoke"])
-    known, _ = pre.parse_known_args(argv)
-    return tyro.cli(
-        TrainSkillConfig, default=get_config(known.preset), args=argv, description=__doc__
-    )
+
+def parse_args(argv: list[str] | None = None) -> TrainSkillConfig:
+    """The CLI over `TrainSkillConfig`, starting from `--preset`'s defaults."""
+    return parse_with_preset(TrainSkillConfig, PRESETS, argv, description=__doc__)
 
 
 def _resolve_resume(cfg: TrainSkillConfig) -> tuple[TrainSkillConfig, Path]:

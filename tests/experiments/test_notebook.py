@@ -2,7 +2,7 @@
 
 The module fixture trains `experiments/train_wbc.py`'s `smoke()` preset into a temporary folder
 (without its video and periodic eval, which the notebook does not show), then runs
-`experiments/eval_wbc.py RUN_DIR --smoke` in this process (its eager env ops are warm from the
+`experiments/eval_wbc.py RUN_DIR --preset smoke` in this process (its eager env ops are warm from the
 training, which saves a minute over the kernel doing it); the notebook then reads that
 evaluation, so its kernel compiles nothing.
 """
@@ -35,7 +35,7 @@ def smoke_run(tmp_path_factory) -> Path:
         ppo=dataclasses.replace(cfg.ppo, eval_interval=0),
     )
     run_dir = train_wbc.run(cfg, progress=False)
-    assert _load("eval_wbc").main([str(run_dir), "--smoke"]) == 0
+    assert _load("eval_wbc").main([str(run_dir), "--preset", "smoke"]) == 0
     return run_dir
 
 
