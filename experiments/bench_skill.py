@@ -5,7 +5,7 @@
 
     # GPU: the speed options, every combination in one process (4 variants), JSON to --out
     python experiments/bench_skill.py --json --no-lerobot --dtypes bfloat16 --no-train-e2e \
-        --encoder-dtype bfloat16 --attention-impl einsum cudnn --feature-pool 1 2 \
+        --encoder-dtype bfloat16 --attention-impls einsum cudnn --feature-pools 1 2 \
         --attention-dropout 0 --out bench_skill_fast.json
 
 Measures, with random weights (no pretrained weights exist here; speed does not depend on them):
@@ -14,23 +14,20 @@ Measures, with random weights (no pretrained weights exist here; speed does not 
   chunk + end probabilities), with inputs already on the device and, separately, from numpy
   through `SkillPolicy.__call__` (host transfers included);
 - training samples/s on cached features (what `train_skill.py` runs) and end to end (frozen
-  backbone forward inside the step), at each `--batch-sizes`;
-- the same for LeRobot's `ACTPolicy` (PyTorch, ResNet-18, `pretrained_backbone_weights=None`),
-  same state / action sizes, chunk and cameras: `predict_action_chunk` at batch 1 and a full
-  AdamW step (forward, backward, clip, step) at each batch size. Skipped, with the reason, when
-  `lerobot` (0.6.1) or torchvision cannot be imported.
+  backbone forward inside the step), at each `--batch-sizes` (`experiments/skill_steps.py`);
+- the same for LeRobot's `ACTPolicy` (`experiments/anchors/lerobot_act.py`), same state / action
+  sizes, chunk and cameras; skipped, with the reason, when lerobot cannot be imported.
 
 Speed options (`ACTConfig.attention_impl`, `ACTConfig.feature_pool`): every combination of
-`--attention-impl` x `--feature-pool` x `--dtypes` is one variant. The baseline (einsum, pool 1)
-keeps its old key `ours[<dtype>]`; the others are `ours["<dtype>/<impl>/pool<p>"]`. Each entry
+`--attention-impls` x `--feature-pools` x `--dtypes` is one variant. The baseline (einsum, pool 1)
+keeps the key `ours[<dtype>]`; the others are `ours["<dtype>/<impl>/pool<p>"]`. Each entry
 records its `variant`, the full `act_config`, its `image_tokens`, and for a non-einsum impl an
 `inference_check`: the largest difference of its action chunk from the einsum variant's of the
 same dtype and pool (same params and inputs), the on-card numerical check. A failing variant or
 measurement records its error and traceback, and the run goes on. A variant's attention impl also
 runs the CLIP image tower's attention (`EncoderConfig.attention_impl`) where the tower's dtype
 allows it, unless `--encoder-attention-impl` fixes it. `--dtypes` is the policy's dtype; the
-tower's is `--encoder-dtype` (default float32, as in the earlier figures: their "bfloat16" rows
-ran a float32 CLIP tower).
+tower's is `--encoder-dtype` (default float32, also under a bfloat16 policy).
 The fused impls ("xla", "cudnn") have no attention-weight dropout: their training runs use
 `attention_dropout=0` (recorded), unless `--attention-dropout` sets it for every variant. "cudnn"
 needs bfloat16 (float32 combinations are skipped, with the reason) and an NVIDIA GPU (on another
@@ -45,35 +42,32 @@ import dataclasses
 import json
 import math
 import os
-import statistics
 import sys
-import time
-import traceback
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
+
+if not __package__:  # `python experiments/bench_skill.py`: the repo root, for `experiments.*`
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import tyro
 
+from experiments.anchors.lerobot_act import bench_lerobot
+from experiments.cli import parse
+from experiments.skill_steps import train_cached, train_end_to_end
+from experiments.timing import error_record, guarded, log, time_calls
 from skills.act.backbone import load_backbone
 from skills.act.config import ACTConfig, ACTSpec
-from skills.act.features import make_feature_fn
-from skills.act.loss import ACTBatch
-from skills.act.model import PolicyInputs, init_act, make_act, token_grid
+from skills.act.model import init_act, make_act, token_grid
 from skills.act.policy import SkillObservation, SkillPolicy
-from skills.act.train import (
-    TrainArrays,
-    TrainConfig,
-    TrainState,
-    compiled_steps,
-    make_optimizer,
-    make_train_step,
-)
 from skills.data import NormStats
 from skills.encoders import EncoderConfig
 from skills.encoders.api import ImageEncoder
 from skills.encoders.layers import ATTENTION_IMPLS, check_attention_impl
+
+AttentionImpl = Literal["einsum", "xla", "cudnn"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,8 +91,7 @@ class BenchConfig:
       attention_impls: `ACTConfig.attention_impl` values to time ("einsum", "xla", "cudnn").
       feature_pools: `ACTConfig.feature_pool` values to time.
       encoder_dtype: compute dtype of the frozen CLIP image tower (`EncoderConfig.dtype`) for
-        every variant. "float32" (default) is what the earlier figures used, also for the
-        bfloat16 policy rows.
+        every variant (float32 also under a bfloat16 policy, unless set).
       encoder_attention_impl: the CLIP image tower's attention impl for every variant; None: the
         variant's own where the encoder dtype allows it ("cudnn" needs a bfloat16 encoder),
         else "einsum". Each entry records the impl it ran.
@@ -120,10 +113,12 @@ class BenchConfig:
     lerobot_device: str | None = None
     train: bool = True
     train_e2e: bool = True
-    attention_impls: tuple[str, ...] = ("einsum",)
-    feature_pools: tuple[int, ...] = (1,)
+    attention_impls: Annotated[
+        tuple[AttentionImpl, ...], tyro.conf.arg(aliases=("--attention-impl",))
+    ] = ("einsum",)
+    feature_pools: Annotated[tuple[int, ...], tyro.conf.arg(aliases=("--feature-pool",))] = (1,)
     encoder_dtype: Literal["float32", "bfloat16"] = "float32"
-    encoder_attention_impl: str | None = None
+    encoder_attention_impl: AttentionImpl | None = None
     attention_dropout: float | None = None
     out: str | None = None
 
@@ -166,35 +161,6 @@ def variant_name(dtype: str, impl: str, pool: int) -> str:
     if (impl, pool) == ("einsum", 1):
         return dtype
     return f"{dtype}/{impl}/pool{pool}"
-
-
-_T0 = time.perf_counter()
-
-
-def _log(*a):
-    """Progress with elapsed seconds, so a log cut by a time limit shows where the time went."""
-    print(f"[{time.perf_counter() - _T0:6.1f} s]", *a, file=sys.stderr, flush=True)
-
-
-def _stats(times_s: list[float]) -> dict[str, float]:
-    ms = sorted(t * 1e3 for t in times_s)
-    return {
-        "median_ms": statistics.median(ms),
-        "p90_ms": ms[min(len(ms) - 1, int(0.9 * len(ms)))],
-        "min_ms": ms[0],
-        "n": len(ms),
-    }
-
-
-def _time_calls(fn, iters: int, warmup: int) -> dict[str, float]:
-    for _ in range(warmup):
-        jax.block_until_ready(fn())
-    times = []
-    for _ in range(iters):
-        t = time.perf_counter()
-        jax.block_until_ready(fn())
-        times.append(time.perf_counter() - t)
-    return _stats(times)
 
 
 def _configs(cfg: BenchConfig) -> tuple[EncoderConfig, ACTConfig, int]:
@@ -281,7 +247,7 @@ def bench_ours(cfg: BenchConfig, partial: dict[str, Any] | None = None) -> dict[
         }
         out[name] = res
         if "cudnn" in (impl, enc_impl) and dtype != "bfloat16":
-            _log(f"ours {name}: skipped (cudnn needs bfloat16)")
+            log(f"ours {name}: skipped (cudnn needs bfloat16)")
             res["skipped"] = "attention_impl 'cudnn' needs bfloat16"
             save()
             continue
@@ -292,7 +258,7 @@ def bench_ours(cfg: BenchConfig, partial: dict[str, Any] | None = None) -> dict[
         if enc_impl != "einsum":
             encoder = ImageEncoder(dataclasses.replace(backbone.cfg, attention_impl=enc_impl))
             var_backbone = dataclasses.replace(backbone, encoder=encoder)
-        _log(f"ours {name}: inference")
+        log(f"ours {name}: inference")
         try:  # one failing variant (e.g. a cuDNN limit) must not cost the others' numbers
             model = make_act(act_cfg, spec)
             params = init_act(model, jax.random.key(0))
@@ -302,16 +268,16 @@ def bench_ours(cfg: BenchConfig, partial: dict[str, Any] | None = None) -> dict[
             )
             infer = policy._infer  # the policy's own compiled step, timed without host transfers
             args = (params, backbone.params, dev_images, dev_qpos, text)
-            res["inference_device"] = _time_calls(
+            res["inference_device"] = time_calls(
                 lambda infer=infer, args=args: infer(*args), cfg.iters, cfg.warmup
             )
-            res["inference_from_numpy"] = _time_calls(
+            res["inference_from_numpy"] = time_calls(
                 lambda policy=policy, obs=obs: policy(obs, ["red ball"]), cfg.iters, cfg.warmup
             )
             chunk = np.asarray(infer(*args)[0], np.float32)  # (k, A), same params and inputs
         except Exception as e:
-            res["error"] = _error(e)
-            _log(f"ours {name}: failed: {res['error']['error']}")
+            res["error"] = error_record(e)
+            log(f"ours {name}: failed: {res['error']['error']}")
             save()
             continue
         if (impl, enc_impl) == ("einsum", "einsum"):
@@ -326,222 +292,20 @@ def bench_ours(cfg: BenchConfig, partial: dict[str, Any] | None = None) -> dict[
         res["train_cached"], res["train_end_to_end"] = {}, {}
         save()
         for b in cfg.batch_sizes if cfg.train else ():
-            _log(f"ours {name}: train batch {b}")
-            res["train_cached"][str(b)] = _guarded(_train_cached, act_cfg, spec, params, b, cfg)
+            log(f"ours {name}: train batch {b}")
+            res["train_cached"][str(b)] = guarded(
+                train_cached, act_cfg, spec, params, b, cfg.iters, cfg.warmup
+            )
             save()
             if not cfg.train_e2e:
                 continue
-            _log(f"ours {name}: train batch {b} end to end")
-            res["train_end_to_end"][str(b)] = _guarded(
-                _train_e2e, act_cfg, spec, params, var_backbone, b, size, cfg
-            )
+            log(f"ours {name}: train batch {b} end to end")
+            res["train_end_to_end"][str(b)] = guarded(
+                train_end_to_end, act_cfg, spec, params, var_backbone, b, size, cfg.iters,
+                cfg.warmup,
+            )  # fmt: skip
             save()
     return out
-
-
-def _error(e: Exception) -> dict[str, str]:
-    return {"error": f"{type(e).__name__}: {e}"[:2000], "traceback": traceback.format_exc()[-3000:]}
-
-
-def _guarded(fn, *args) -> dict[str, Any]:
-    """`fn(*args)`, or its error (recorded, and logged) instead of ending the run."""
-    try:
-        return fn(*args)
-    except Exception as e:
-        err = _error(e)
-        _log(f"failed: {err['error'][:300]}")
-        return err
-
-
-def _train_cached(act_cfg, spec, params, batch: int, cfg: BenchConfig) -> dict[str, float]:
-    n = 1024
-    h, w = spec.grid
-    key = jax.random.key(1)
-    k1, k2, k3 = jax.random.split(key, 3)
-    arrays = TrainArrays(
-        features=jax.random.normal(k1, (n, 2, h, w, spec.feature_dim), jnp.float16),
-        state=jax.random.normal(k2, (n, spec.state_dim)),
-        action=jax.random.normal(k3, (n, spec.action_dim)),
-        end=jnp.zeros((n,)),
-        episode=jnp.zeros((n,), jnp.int32),
-        text_emb=jnp.ones((1, act_cfg.n_texts, spec.text_dim)),
-    )
-    train_cfg = TrainConfig(batch_size=batch)
-    step, _ = compiled_steps(act_cfg, spec, train_cfg, True)
-    state = TrainState(
-        step=jnp.zeros((), jnp.int32),
-        params=params,
-        opt_state=make_optimizer(train_cfg).init(params),
-    )
-    state = jax.tree.map(jnp.copy, state)  # donated below: keep the caller's params alive
-    rng = np.random.default_rng(0)
-    k = act_cfg.chunk_size
-    frames = [jnp.asarray(rng.integers(0, n - k, batch)) for _ in range(4)]
-    idx = [f[:, None] + jnp.arange(k)[None] for f in frames]
-    pad = jnp.zeros((batch, k), bool)
-    holder = {"state": state}
-
-    def one(i):
-        holder["state"], m = step(
-            holder["state"], arrays, frames[i % 4], idx[i % 4], pad, jax.random.key(i)
-        )
-        return m["train/loss"]
-
-    return _throughput(one, batch, cfg)
-
-
-def _train_e2e(act_cfg, spec, params, backbone, batch: int, size: int, cfg) -> dict[str, float]:
-    """Frozen backbone forward on raw images inside the step, then the policy update."""
-    model = make_act(act_cfg, spec)
-    train_cfg = TrainConfig(batch_size=batch)
-    opt = make_optimizer(train_cfg)
-    update = make_train_step(model, act_cfg, opt)
-    feature_fn = make_feature_fn(backbone.encoder)
-    h, w = spec.grid
-
-    def step(state, enc_params, images, batch_rest, key):
-        flat = images.reshape(-1, *images.shape[2:])  # (B * n_cam, H, W, 3)
-        feats = jax.lax.stop_gradient(feature_fn(enc_params, flat))
-        feats = feats.reshape(images.shape[0], 2, h, w, -1)
-        b = batch_rest.replace(inputs=batch_rest.inputs.replace(features=feats))
-        return update(state, b, key)
-
-    jstep = jax.jit(step, donate_argnums=0)
-    rng = np.random.default_rng(0)
-    images = jnp.asarray(rng.integers(0, 255, (batch, 2, size, size, 3), dtype=np.uint8))
-    k = act_cfg.chunk_size
-    rest = ACTBatch(
-        inputs=PolicyInputs(
-            state=jnp.zeros((batch, spec.state_dim)),
-            features=jnp.zeros((1,)),
-            text_emb=jnp.ones((batch, act_cfg.n_texts, spec.text_dim)),
-        ),
-        actions=jnp.zeros((batch, k, spec.action_dim)),
-        is_pad=jnp.zeros((batch, k), bool),
-        end=jnp.zeros((batch, k)),
-    )
-    state = jax.tree.map(
-        jnp.copy,
-        TrainState(step=jnp.zeros((), jnp.int32), params=params, opt_state=opt.init(params)),
-    )
-    holder = {"state": state}
-
-    def one(i):
-        holder["state"], m = jstep(
-            holder["state"], backbone.params, images, rest, jax.random.key(i)
-        )
-        return m["train/loss"]
-
-    return _throughput(one, batch, cfg)
-
-
-def _throughput(one, batch: int, cfg: BenchConfig) -> dict[str, float]:
-    for i in range(cfg.warmup):
-        jax.block_until_ready(one(i))
-    t = time.perf_counter()
-    for i in range(cfg.iters):
-        last = one(i)
-    jax.block_until_ready(last)
-    dt = (time.perf_counter() - t) / cfg.iters
-    return {"step_ms": dt * 1e3, "samples_per_s": batch / dt}
-
-
-def bench_lerobot(cfg: BenchConfig) -> dict[str, Any]:
-    """LeRobot 0.6.1 `ACTPolicy`, timed like FACTS.md's run (fp32, eager)."""
-    try:
-        import torch
-        from lerobot.configs.types import FeatureType, PolicyFeature
-        from lerobot.policies.act.configuration_act import ACTConfig as LeACTConfig
-        from lerobot.policies.act.modeling_act import ACTPolicy
-    except Exception as e:  # ImportError, or torchvision / lerobot import-time failures
-        return {
-            "skipped": f"lerobot not importable ({type(e).__name__}: {e}); install lerobot "
-            "0.6.1 and its no-deps companions (see FACTS.md)"
-        }
-    import lerobot
-
-    device = cfg.lerobot_device or ("cuda" if torch.cuda.is_available() else "cpu")
-    _, ours_act, size = _configs(cfg)
-    cams = ("observation.images.head", "observation.images.wrist")
-    extra = {}
-    if cfg.tiny:
-        extra = dict(
-            dim_model=ours_act.d_model,
-            n_heads=ours_act.n_heads,
-            dim_feedforward=ours_act.dim_feedforward,
-            n_encoder_layers=ours_act.n_encoder_layers,
-            n_vae_encoder_layers=ours_act.n_vae_encoder_layers,
-            latent_dim=ours_act.latent_dim,
-        )
-    le_cfg = LeACTConfig(
-        input_features={
-            "observation.state": PolicyFeature(type=FeatureType.STATE, shape=(cfg.state_dim,)),
-            **{c: PolicyFeature(type=FeatureType.VISUAL, shape=(3, size, size)) for c in cams},
-        },
-        output_features={"action": PolicyFeature(type=FeatureType.ACTION, shape=(cfg.action_dim,))},
-        pretrained_backbone_weights=None,
-        chunk_size=ours_act.chunk_size,
-        n_action_steps=ours_act.n_action_steps,
-        device=device,
-        **extra,
-    )
-    policy = ACTPolicy(le_cfg).to(device)
-    n_params = sum(p.numel() for p in policy.parameters())
-
-    def sync():
-        if device.startswith("cuda"):
-            torch.cuda.synchronize()
-
-    def obs(b):
-        return {
-            "observation.state": torch.randn(b, cfg.state_dim, device=device),
-            **{c: torch.rand(b, 3, size, size, device=device) for c in cams},
-        }
-
-    res: dict[str, Any] = {"version": lerobot.__version__, "device": device, "params": n_params}
-    _log("lerobot: inference")
-    policy.eval()
-    batch1 = obs(1)
-    with torch.no_grad():
-        for _ in range(cfg.warmup):
-            policy.predict_action_chunk(batch1)
-        sync()
-        times = []
-        for _ in range(cfg.iters):
-            t = time.perf_counter()
-            policy.predict_action_chunk(batch1)
-            sync()
-            times.append(time.perf_counter() - t)
-    res["inference"] = _stats(times)
-
-    policy.train()
-    opt = torch.optim.AdamW(policy.get_optim_params(), lr=1e-5, weight_decay=1e-4)
-    res["train"] = {}
-    for b in cfg.batch_sizes:
-        _log(f"lerobot: train batch {b}")
-        batch = obs(b)
-        batch["action"] = torch.randn(b, ours_act.chunk_size, cfg.action_dim, device=device)
-        batch["action_is_pad"] = torch.zeros(
-            b, ours_act.chunk_size, dtype=torch.bool, device=device
-        )
-
-        def step(batch=batch):
-            loss, _ = policy.forward(batch)
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(policy.parameters(), 10.0)
-            opt.step()
-            opt.zero_grad(set_to_none=True)
-
-        for _ in range(cfg.warmup):
-            step()
-        sync()
-        t = time.perf_counter()
-        for _ in range(cfg.iters):
-            step()
-        sync()
-        dt = (time.perf_counter() - t) / cfg.iters
-        res["train"][str(b)] = {"step_ms": dt * 1e3, "samples_per_s": b / dt}
-    return res
 
 
 def main(cfg: BenchConfig) -> dict[str, Any]:
@@ -566,12 +330,14 @@ def main(cfg: BenchConfig) -> dict[str, Any]:
     }
     if cfg.lerobot:  # first: it compiles nothing, so a time limit never costs its numbers
         try:
-            result["lerobot"] = bench_lerobot(cfg)
+            _, act, size = _configs(cfg)
+            result["lerobot"] = bench_lerobot(
+                act, state_dim=cfg.state_dim, action_dim=cfg.action_dim, image_size=size,
+                batch_sizes=cfg.batch_sizes, iters=cfg.iters, warmup=cfg.warmup,
+                device=cfg.lerobot_device, match_sizes=cfg.tiny,
+            )  # fmt: skip
         except Exception as e:  # report, do not lose our numbers
-            result["lerobot"] = {
-                "error": f"{type(e).__name__}: {e}",
-                "traceback": traceback.format_exc()[-2000:],
-            }
+            result["lerobot"] = error_record(e)
         _save_partial(result, cfg.out)
     result["ours"] = bench_ours(cfg, result)
     le = result.get("lerobot", {})
@@ -606,82 +372,8 @@ def _ratios(ours: dict[str, Any], le: dict[str, Any]) -> dict[str, float]:
 
 
 def parse_args(argv: list[str] | None = None) -> BenchConfig:
-    """argparse (not tyro: the GPU machine has no tyro) over `BenchConfig`."""
-    import argparse
-
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("--json", action="store_true", help="print only the JSON line")
-    p.add_argument("--tiny", action="store_true", help="tiny backbone and policy (CPU smoke)")
-    p.add_argument("--iters", type=int, default=BenchConfig.iters)
-    p.add_argument("--warmup", type=int, default=BenchConfig.warmup)
-    p.add_argument("--batch-sizes", type=int, nargs="+", default=list(BenchConfig.batch_sizes))
-    p.add_argument("--state-dim", type=int, default=BenchConfig.state_dim)
-    p.add_argument("--action-dim", type=int, default=BenchConfig.action_dim)
-    p.add_argument("--image-size", type=int, default=BenchConfig.image_size)
-    p.add_argument(
-        "--dtypes", nargs="+", default=list(BenchConfig.dtypes), choices=["float32", "bfloat16"]
-    )
-    p.add_argument("--no-lerobot", action="store_true", help="skip LeRobot's ACT")
-    p.add_argument("--lerobot-device", default=None)
-    p.add_argument("--no-train", action="store_true", help="time inference only")
-    p.add_argument(
-        "--no-train-e2e", action="store_true", help="skip end-to-end training (backbone in step)"
-    )
-    p.add_argument(
-        "--attention-impl",
-        nargs="+",
-        default=list(BenchConfig.attention_impls),
-        choices=ATTENTION_IMPLS,
-        help="ACTConfig.attention_impl value(s) to time (cudnn: GPU + bfloat16 only)",
-    )
-    p.add_argument(
-        "--feature-pool",
-        type=int,
-        nargs="+",
-        default=list(BenchConfig.feature_pools),
-        help="ACTConfig.feature_pool value(s) to time (2: 14x14 -> 7x7 image tokens)",
-    )
-    p.add_argument(
-        "--encoder-dtype",
-        default=BenchConfig.encoder_dtype,
-        choices=["float32", "bfloat16"],
-        help="CLIP image tower compute dtype for every variant (float32: as the earlier figures)",
-    )
-    p.add_argument(
-        "--encoder-attention-impl",
-        default=None,
-        choices=ATTENTION_IMPLS,
-        help="CLIP image tower attention for every variant (default: the variant's)",
-    )
-    p.add_argument(
-        "--attention-dropout",
-        type=float,
-        default=None,
-        help="ACTConfig.attention_dropout for every variant (default: 0 for fused impls)",
-    )
-    p.add_argument("--out", default=None, help="also write the final JSON to this path")
-    a = p.parse_args(argv)
-    cfg = BenchConfig(
-        json=a.json,
-        tiny=a.tiny,
-        iters=a.iters,
-        warmup=a.warmup,
-        batch_sizes=tuple(a.batch_sizes),
-        state_dim=a.state_dim,
-        action_dim=a.action_dim,
-        image_size=a.image_size,
-        dtypes=tuple(a.dtypes),
-        lerobot=not a.no_lerobot,
-        lerobot_device=a.lerobot_device,
-        train=not a.no_train,
-        train_e2e=not a.no_train_e2e,
-        attention_impls=tuple(a.attention_impl),
-        feature_pools=tuple(a.feature_pool),
-        encoder_dtype=a.encoder_dtype,
-        encoder_attention_impl=a.encoder_attention_impl,
-        attention_dropout=a.attention_dropout,
-        out=a.out,
-    )
+    """The CLI over `BenchConfig`; `--tiny` also caps iters, warmup and batch sizes."""
+    cfg = parse(BenchConfig, argv, description=__doc__)
     if cfg.tiny:
         cfg = dataclasses.replace(
             cfg,
@@ -701,4 +393,4 @@ if __name__ == "__main__":
     paths += [Path(cfg.out)] if cfg.out else []
     for path in paths:
         _write_json(path, result)
-        _log(f"wrote {path}")
+        log(f"wrote {path}")
