@@ -10,7 +10,7 @@
 # the shipped checkpoints the tree plus .whl/ and .whl_anchor/ is over it, so for `wbc` carry
 # .whl_bench/ = .whl/ without h5py and pyopengl (bench_wbc, bench_env and train_wbc import with
 # h5py blocked; brax and playground have no `import h5py`; the stage runs with MUJOCO_GL=disabled,
-# so nothing imports OpenGL; without pyopengl the 2026-12-14 upload fit, with it it did not):
+# so nothing imports OpenGL; with pyopengl the upload does not fit):
 # `mkdir .whl_bench && ln .whl/*.whl .whl_bench/ && rm .whl_bench/h5py-* .whl_bench/pyopengl-*`):
 #   .whl/         mujoco==3.17.0 mujoco-mjx==3.17.0 brax==0.14.2 jaxopt ml-collections tensorboardx
 #                 trimesh mediapy tyro rich h5py pyopengl (+ their pure-Python needs)  -- all stages
@@ -42,6 +42,7 @@ mkdir -p "$OUT"
 source experiments/device_setup.sh
 
 run_wbc() {
+  # ENV_COUNTS: one count or a comma list (experiments.cli reads both)
   timeout "${WBC_S:-570}" python3 experiments/bench_wbc.py --json --env-counts "${ENV_COUNTS:-8192}" \
     2>&1 | tee "$OUT/bench_wbc.log"
 }
