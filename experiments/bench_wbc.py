@@ -119,12 +119,15 @@ def our_ppo_config(num_envs: int, tiny: bool) -> PPOConfig:
     from experiments.train_wbc import full
 
     cfg = dataclasses.replace(full().ppo, num_envs=num_envs)
-    if tiny:
-        cfg = dataclasses.replace(
-            cfg, unroll_length=4, num_minibatches=2, num_updates_per_batch=1,
-            network=NetworkConfig().smoke(),
-        )  # fmt: skip
-    return cfg
+    return tiny_ppo(cfg) if tiny else cfg
+
+
+def tiny_ppo(cfg: PPOConfig) -> PPOConfig:
+    """`cfg` at the tiny sizes of a CPU check (short unroll, one SGD pass, small networks)."""
+    return dataclasses.replace(
+        cfg, unroll_length=4, num_minibatches=2, num_updates_per_batch=1,
+        network=NetworkConfig().smoke(),
+    )  # fmt: skip
 
 
 def _block(x):
@@ -296,7 +299,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
                 "ppo", trainer="brax", env="go1", num_envs=n, **measure_brax_ppo(n, tiny, intervals)
             )
         if "go1_ours" in suites:
-            cfg_go1 = go1_ppo_config(go1_params, n, tiny)
+            cfg_go1 = go1_ppo_config(go1_params, n)
+            cfg_go1 = tiny_ppo(cfg_go1) if tiny else cfg_go1
             r = measure_our_ppo(go1, cfg_go1, go1_rand, ppo_iters, warmup)
             emit("ppo", trainer="ours", env="go1", num_envs=n, **r)
         if "env_wbc" in suites:

@@ -9,7 +9,6 @@ device machine (no network, jax without `device_put_replicated`), each named whe
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import functools
 import struct as pystruct
 import tempfile
@@ -237,10 +236,10 @@ def load_go1(tiny: bool) -> tuple[Any, Any, Any]:
     return env, registry.get_domain_randomizer(GO1), ppo_params
 
 
-def go1_ppo_config(ppo_params: Any, num_envs: int, tiny: bool) -> PPOConfig:
+def go1_ppo_config(ppo_params: Any, num_envs: int) -> PPOConfig:
     """Our `PPOConfig` mirroring Playground's Brax Go1 settings (same batch and SGD shape)."""
     net = ppo_params.network_factory
-    cfg = PPOConfig(
+    return PPOConfig(
         num_envs=num_envs,
         unroll_length=int(ppo_params.unroll_length),
         num_minibatches=int(ppo_params.num_minibatches),
@@ -261,12 +260,6 @@ def go1_ppo_config(ppo_params: Any, num_envs: int, tiny: bool) -> PPOConfig:
             activation="silu",  # brax's default (swish)
         ),
     )
-    if tiny:
-        cfg = dataclasses.replace(
-            cfg, unroll_length=4, num_minibatches=2, num_updates_per_batch=1,
-            network=NetworkConfig().smoke(),
-        )  # fmt: skip
-    return cfg
 
 
 def playground_training_env(
