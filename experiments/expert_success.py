@@ -15,10 +15,14 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import sys
 import time
 from collections import Counter
 from pathlib import Path
 from typing import Annotated, Literal
+
+if not __package__:  # `python experiments/expert_success.py`: the repo root, for `experiments.*`
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from envs.scenes import SCENES, make_scene
 from experiments.cli import ControllerArgs, Flat, parse
