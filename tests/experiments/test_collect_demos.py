@@ -59,13 +59,14 @@ def test_truncated_episode_is_rejected(collected, tmp_path):
 def test_cli_flags_build_the_config(monkeypatch, tmp_path):
     """The flags are `CollectConfig`'s fields and `ControllerArgs`'; the run gets that config."""
     seen = []
+    summary = dict(episodes_written=0, episodes_run=3, expert_success_rate=0.0, frames=0,
+                   disk_mb=0.0, wall_s=0.0, out=str(tmp_path))  # fmt: skip
     monkeypatch.setattr(
-        "experiments.collect_demos.collect", lambda cfg: seen.append(cfg) or {"cfg": cfg}
+        "experiments.collect_demos.collect", lambda cfg: seen.append(cfg) or summary
     )
     argv = ["--task", "door_open", "--split", "ood", "--episodes", "3", "--out", str(tmp_path)]
     argv += ["--controller", "decoupled", "--no-progress", "--only-success"]
-    with pytest.raises(KeyError):  # the stand-in summary has no counts to print
-        main(argv)
+    assert main(argv) == summary
     (cfg,) = seen
     assert (cfg.task, cfg.split, cfg.episodes, cfg.out) == ("door_open", "ood", 3, tmp_path)
     assert cfg.control == ControllerArgs(controller="decoupled")
