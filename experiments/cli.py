@@ -5,9 +5,10 @@ nests its configs) and calls `parse` (or `parse_with_preset`). Flags come from t
 fields themselves, nested configs with dotted prefixes (`--task.reward.ee-still -20`), so no
 script mirrors a config by hand. Shared pieces live here:
 
-- `parse`: tyro with this module's number-list rule; a `ValueError` from the top-level
-  dataclass's own validation reaches the caller (scripts report it and exit 2), where tyro
-  would print it in a box and exit.
+- `parse`: tyro with this module's number-list rule. A `ValueError` from the validation of the
+  top-level dataclass, or of a config nested in it without a prefix (`Flat`), reaches the
+  caller (a traceback, or `error: ...` and exit 2 where a script catches it); a prefixed nested
+  config's error (`--task.command.top-down-prob 3`) is a usage error: tyro prints it, exits 2.
 - `parse_with_preset`: `--preset NAME` picks the defaults that every other flag overrides.
 - number lists: `tuple[float, ...]` / `tuple[int, ...]` fields take "0.3,0.45,0.6" as well as
   "0.3 0.45 0.6" (the one list parser; the device scripts pass comma lists in one word).
@@ -91,8 +92,9 @@ def parse(
       description: the `--help` text (the script's docstring).
 
     Returns:
-      The parsed instance. Its own `__post_init__` raises `ValueError` to the caller; errors in
-      nested configs and unparseable flags exit 2 through tyro with the message.
+      The parsed instance. Its own `__post_init__` (and that of `Flat` fields) raises
+      `ValueError` to the caller; errors in prefixed nested configs and unparseable flags exit 2
+      through tyro with the message.
     """
 
     # tyro renders a ValueError of a class it builds as a usage error and exits; for a function
