@@ -13,6 +13,16 @@ from typing import Any
 from experiments.timing import latency_stats, log
 from skills.act.config import ACTConfig
 
+# LeRobot `ACTConfig` field -> ours, for the model sizes `match_sizes` copies.
+SIZE_FIELDS = {
+    "dim_model": "d_model",
+    "n_heads": "n_heads",
+    "dim_feedforward": "dim_feedforward",
+    "n_encoder_layers": "n_encoder_layers",
+    "n_vae_encoder_layers": "n_vae_encoder_layers",
+    "latent_dim": "latent_dim",
+}
+
 
 def bench_lerobot(
     act: ACTConfig,
@@ -57,16 +67,7 @@ def bench_lerobot(
 
     device = device or ("cuda" if torch.cuda.is_available() else "cpu")
     cams = ("observation.images.head", "observation.images.wrist")
-    extra = {}
-    if match_sizes:
-        extra = dict(
-            dim_model=act.d_model,
-            n_heads=act.n_heads,
-            dim_feedforward=act.dim_feedforward,
-            n_encoder_layers=act.n_encoder_layers,
-            n_vae_encoder_layers=act.n_vae_encoder_layers,
-            latent_dim=act.latent_dim,
-        )
+    extra = {le: getattr(act, ours) for le, ours in SIZE_FIELDS.items()} if match_sizes else {}
     le_cfg = LeACTConfig(
         input_features={
             "observation.state": PolicyFeature(type=FeatureType.STATE, shape=(state_dim,)),
