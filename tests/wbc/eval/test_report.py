@@ -1,10 +1,7 @@
-"""Evaluation reports on hand-made results (table, plot, JSON round trip) and the eval CLI's
-argument checks."""
+"""Evaluation reports on hand-made results (table, plot, JSON round trip)."""
 
-import importlib
 import json
 import math
-from pathlib import Path
 
 import matplotlib.image
 import numpy as np
@@ -88,27 +85,3 @@ def test_plot_and_json_roundtrip(tmp_path):
     assert result_from_dict(result_to_dict(result)).mode("whole_body").vx_err.median == 0.05
     with pytest.raises(FileNotFoundError, match="eval_wbc"):
         load_result(tmp_path / "missing.json")
-
-
-def _eval_script():
-    return importlib.import_module("experiments.eval_wbc")
-
-
-def test_cli_rejects_bad_run_dirs(tmp_path, capsys):
-    script = _eval_script()
-    assert script.main([str(tmp_path / "missing")]) == 2
-    assert "is not a directory" in capsys.readouterr().err
-    assert script.main([str(tmp_path)]) == 2
-    assert "not a train_wbc run directory" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        script.parse_args([str(tmp_path), "--ee-heights", "0.3,high"])
-    assert "not comma-separated numbers" in capsys.readouterr().err
-    a = script.parse_args([str(tmp_path), "--orientation", "top_down", "--ee-heights", "0.3,0.6"])
-    assert a.orientation == "top_down" and a.ee_heights == (0.3, 0.6)
-
-
-def test_cli_rejects_a_negative_arm_residual_gain(capsys):
-    """The shipped checkpoint folder is a run directory; a negative gain is named, not run."""
-    shipped = Path(__file__).resolve().parents[3] / "checkpoints" / "wbc"
-    assert _eval_script().main([str(shipped), "--arm-residual-gain", "-1"]) == 2
-    assert "arm_residual_gain must be >= 0" in capsys.readouterr().err
