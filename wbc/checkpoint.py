@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 import orbax.checkpoint as ocp
 
-from wbc.ppo.normalizer import ObsNormalizer, RunningStats
+from wbc.normalizer import ObsNormalizer, RunningStats
 from wbc.types import Params
 
 CONFIG_FILE = "config.json"

@@ -3,7 +3,9 @@
 `DecoupledController` is the paper's baseline and the fast default: the arm tracks the EE command
 by damped-least-squares IK (integral action on the targets, as in `wbc.task`), the legs hold the
 default stance, so the base does not walk. `WholeBodyPolicyController` runs the trained WBC policy
-(a checkpoint folder from `experiments/train_wbc.py`) with the same observation code as training.
+(a checkpoint folder from `experiments/train_wbc.py`) through the pure deploy step of
+`wbc.task.deploy`, the observation and action maps of training, on the robot's qpos and qvel
+alone: no env is built, and nothing of the trainer (optax, `wbc.ppo.train`) is imported.
 
 Both work on any scene that contains the robot under its standard names (`envs.robot`): ids are
 looked up by name in the scene's model, and the command frame is the training task's (origin at
@@ -12,6 +14,7 @@ the nominal arm base above the floor at z = 0, axes following the trunk yaw).
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 from typing import Protocol
 
@@ -20,12 +23,16 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
+import wbc
 from envs import math as rot
 from envs import robot
 from wbc.command import Command
 from wbc.ik import dls_step
-from wbc.task import CommandConfig
-from wbc.task import command_frame as frame_of_trunk
+from wbc.task.commands import command_frame as frame_of_trunk
+from wbc.task.config import CommandConfig
+
+DEFAULT_WBC_CHECKPOINT = Path(wbc.__file__).resolve().parents[1] / "checkpoints" / "wbc"
+"""The shipped WBC, found from the package (not from the current directory)."""
 
 
 class LowLevelController(Protocol):
@@ -119,10 +126,10 @@ class DecoupledController:
 
 
 # The scripted experts collect and are measured with this arm residual gain
-# (`collect_demos.py`, `expert_success.py`). Through `wbc-v4`, the shipped policy, the residual is
-# what makes the hand sway at table height and at the floor; with the IK arm prior alone the
-# grasps succeed several times as often, and the door no less (docs/BENCHMARKS.md, "The arm
-# residual at deploy"). A later policy with a steadier residual may want 1 (as trained).
+# (`collect_demos.py`, `expert_success.py`): with the shipped policy the residual is what makes
+# the hand sway at table height and at the floor, and with the IK arm prior alone the grasps
+# succeed more often, the door no less (docs/BENCHMARKS.md, "The arm residual at deploy"). A
+# later policy with a steadier residual may want 1 (as trained).
 DEMO_ARM_RESIDUAL_GAIN = 0.0
 
 
@@ -137,20 +144,26 @@ def demo_arm_residual_gain(spec: str, gain: float | None) -> float | None:
 class WholeBodyPolicyController:
     """The trained whole-body policy as a controller (50 Hz; call once per control step).
 
+    Each call maps the scene's robot joints to the robot-alone state and runs one jitted
+    `wbc.task.deploy.deploy_step` (kinematics, observation history, policy, arm IK prior and
+    residual), so the controller computes what the training env computed.
+
     Args:
       checkpoint_dir: a `train_wbc.py` run folder or `checkpoints/wbc`.
       arm_residual_gain: scales the policy's arm residual on top of the arm IK prior at deploy
         (checkpoints with `arm_prior="ik"`): 1 runs the policy as trained; 0 leaves the arm to
         the IK integrator alone while the policy still drives the legs, and so the trunk's
         pitch and height for the arm, from the same observations. The policy sees its own
-        unscaled action as its last action, as in training. Through `wbc-v4` the residual is
-        what makes the hand sway: with 0 the scripted grasps succeed in 50 of 90 I.D. episodes
-        against 14 (docs/BENCHMARKS.md, "The arm residual at deploy").
+        unscaled action as its last action, as in training. A residual that sways the hand
+        costs grasps (docs/BENCHMARKS.md, "The arm residual at deploy").
     """
 
     def __init__(self, checkpoint_dir: str | Path, arm_residual_gain: float = 1.0):
+        from mujoco import mjx
+
         from wbc.policy import load_wbc
-        from wbc.task import WholeBodyEnv
+        from wbc.task.deploy import deploy_step
+        from wbc.task.kinematics import RobotSpec, training_model
 
         loaded = load_wbc(checkpoint_dir)
         task_cfg = loaded.task
@@ -163,60 +176,67 @@ class WholeBodyPolicyController:
         except ValueError as e:
             raise ValueError(f"{checkpoint_dir}: {e}") from None
         self.arm_residual_gain = float(arm_residual_gain)
-        self.env = WholeBodyEnv(task_cfg)
+        self.cfg = task_cfg  # as trained, with the deploy-time residual scale
         self.command_cfg = task_cfg.command  # the frame its commands are expressed in
         self.moves_base = True  # a whole-body policy walks on twist commands
-        self.policy = jax.jit(loaded.policy)
-        self._robot_model = self.env.mj_model
-        self._robot_data = mujoco.MjData(self._robot_model)
-        self._frame = jax.jit(self.env.actor_frame)
-        self._targets = jax.jit(self.env.policy_joint_targets)
-        self._arm_ik = np.asarray(robot.DEFAULT_ARM_POS, np.float32)
+        self.policy = loaded.policy
+        mj_model = training_model(task_cfg)
+        self.spec = RobotSpec.from_model(mj_model)
+        self._model = mjx.put_model(mj_model)
+        self._step = jax.jit(functools.partial(deploy_step, loaded.policy, self.spec, task_cfg))
         self._r: _SceneRobot | None = None
-        self._history: np.ndarray | None = None
-        self._last_action = np.zeros(self.env.action_size, np.float32)
+        self._state = None
+
+    @property
+    def state(self):
+        """The `wbc.task.deploy.ControllerState` after the last call (None before `reset`)."""
+        return self._state
+
+    @property
+    def last_action(self) -> np.ndarray:
+        """(18,) the policy's last action, unscaled (what it sees as its last action)."""
+        return np.asarray(self._require_state().last_action)
+
+    @property
+    def arm_ik(self) -> np.ndarray:
+        """(6,) the arm IK integrator: the arm targets before the policy's residual."""
+        return np.asarray(self._require_state().arm_ik)
+
+    def _require_state(self):
+        if self._r is None or self._state is None:
+            raise RuntimeError("WholeBodyPolicyController.reset(model, data) must be called first")
+        return self._state
 
     def reset(self, mj_model: mujoco.MjModel, mj_data: mujoco.MjData) -> None:
+        from wbc.task.deploy import initial_controller_state
+
         self._r = _SceneRobot(mj_model)
-        self._history = None
-        self._last_action = np.zeros(self.env.action_size, np.float32)
-        self._arm_ik = mj_data.qpos[self._r.idx.arm_qpos].astype(np.float32)
-
-    def _robot_state(self, mj_data: mujoco.MjData):
-        from mujoco import mjx
-
-        r = self._r
-        d = self._robot_data
-        d.qpos[:] = mj_data.qpos[r.robot_qpos]
-        d.qvel[:] = mj_data.qvel[r.robot_qvel]
-        mujoco.mj_kinematics(self._robot_model, d)
-        mujoco.mj_comPos(self._robot_model, d)  # subtree CoM + cdof: the arm IK's Jacobian
-        return mjx.put_data(self._robot_model, d)
+        self._state = initial_controller_state(self.cfg, mj_data.qpos[self._r.idx.arm_qpos])
 
     def __call__(self, mj_data: mujoco.MjData, command: Command) -> np.ndarray:
+        from wbc.task.deploy import RobotState
+
+        state = self._require_state()
         r = self._r
-        if r is None:
-            raise RuntimeError("WholeBodyPolicyController.reset(model, data) must be called first")
+        assert r is not None
+        robot_state = RobotState(
+            qpos=jnp.asarray(mj_data.qpos[r.robot_qpos], jnp.float32),
+            qvel=jnp.asarray(mj_data.qvel[r.robot_qvel], jnp.float32),
+        )
         cmd = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), command)
-        state = self._robot_state(mj_data)
-        frame = np.asarray(self._frame(state, cmd, jnp.asarray(self._last_action)))
-        if self._history is None:
-            self._history = np.broadcast_to(frame, (self.env.cfg.obs_history, frame.size)).copy()
-        else:
-            self._history = np.concatenate([self._history[1:], frame[None]])
-        action = np.asarray(self.policy(jnp.asarray(self._history.reshape(-1))))
-        self._last_action = action
-        targets, arm_ik = self._targets(state, cmd, jnp.asarray(self._arm_ik), jnp.asarray(action))
-        targets, self._arm_ik = np.asarray(targets), np.asarray(arm_ik)
+        targets, self._state = self._step(self._model, robot_state, cmd, state)
+        targets = np.asarray(targets)
         ctrl = mj_data.ctrl.copy()
         ctrl[r.idx.leg_ctrl] = targets[:12]
-        ctrl[r.idx.arm_ctrl] = targets[12:]
-        ctrl[r.idx.gripper_ctrl] = gripper_target(command)
+        ctrl[r.idx.arm_ctrl] = targets[12:18]
+        ctrl[r.idx.gripper_ctrl] = targets[18]
         return ctrl
 
 
 def make_controller(
-    spec: str, checkpoint: str | Path = "checkpoints/wbc", arm_residual_gain: float | None = None
+    spec: str,
+    checkpoint: str | Path = DEFAULT_WBC_CHECKPOINT,
+    arm_residual_gain: float | None = None,
 ) -> LowLevelController:
     """The low-level controller named by `spec`: "decoupled", "wbc" (the policy in `checkpoint`,
     its arm residual scaled by `arm_residual_gain`, None: 1 as trained; see

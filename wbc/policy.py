@@ -1,8 +1,9 @@
-"""A trained WBC policy loaded from a run directory (or the shipped `checkpoints/wbc/`).
+"""A trained WBC policy: the policy function of params, and its loader from a run directory (or
+the shipped `checkpoints/wbc/`).
 
 A run directory written by `experiments/train_wbc.py` holds `config.json` with the PPO config
 under "ppo" and the task config under "run"/"task"; this rebuilds both, the networks and the
-deterministic policy function, without constructing the trainer.
+deterministic policy function, without constructing the env or the trainer (no optax, no MJX env).
 """
 
 from __future__ import annotations
@@ -12,12 +13,41 @@ from collections.abc import Callable
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 
 from wbc.checkpoint import load_policy
-from wbc.networks import make_networks
+from wbc.networks import PPONetworks, make_networks
+from wbc.normalizer import ObsNormalizer
 from wbc.ppo.config import PPOConfig, config_from_dict
-from wbc.ppo.train import make_policy
-from wbc.task import TaskConfig, WholeBodyEnv
+from wbc.task.config import TaskConfig, action_size
+from wbc.task.observation import observation_spec
+from wbc.types import Params
+
+
+def make_policy(
+    params: Params, normalizer: ObsNormalizer, nets: PPONetworks, deterministic: bool = True
+) -> Callable[..., jax.Array]:
+    """A policy function for evaluation and deployment.
+
+    Args:
+      params: `{"actor", ...}` params (may be traced: the function closes over them).
+      normalizer: observation statistics (read only).
+      nets: the networks.
+      deterministic: act with the Gaussian mean; else sample (then pass a key).
+
+    Returns:
+      `policy(obs_actor (..., actor_size), key=None) -> action (..., A)`.
+    """
+
+    def policy(obs_actor: jax.Array, key: jax.Array | None = None) -> jax.Array:
+        mean, log_std = nets.policy(params, normalizer.normalize_actor(obs_actor))
+        if deterministic:
+            return mean
+        if key is None:
+            raise ValueError("a stochastic policy needs a PRNG key")
+        return mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape)
+
+    return policy
 
 
 @dataclasses.dataclass(frozen=True)
@@ -27,6 +57,10 @@ class WBCPolicy:
     ppo: the trainer config (network sizes).
     policy: `obs_actor (..., actor_size) -> action (..., A)`, deterministic.
     step: training iteration of the checkpoint.
+    run_dir: the folder it was loaded from.
+    nets: the networks `policy` applies.
+    params: their params (numpy leaves).
+    normalizer: the observation statistics `policy` applies.
     """
 
     task: TaskConfig
@@ -34,6 +68,9 @@ class WBCPolicy:
     policy: Callable[[jax.Array], jax.Array]
     step: int
     run_dir: Path
+    nets: PPONetworks
+    params: Params
+    normalizer: ObsNormalizer
 
 
 def task_config_from_run(config: dict) -> TaskConfig:
@@ -59,8 +96,7 @@ def load_wbc(run_dir: str | Path, step: int | None = None) -> WBCPolicy:
     ckpt = load_policy(run_dir, step)
     task = task_config_from_run(ckpt.config)
     ppo = PPOConfig.from_dict(ckpt.config["ppo"])
-    env = WholeBodyEnv(task)
-    nets = make_networks(ppo.network, env.observation_spec, env.action_size)
+    nets = make_networks(ppo.network, observation_spec(task), action_size(task.mode))
     expected = jax.tree.map(lambda x: x.shape, jax.eval_shape(nets.init, jax.random.PRNGKey(0)))
     got = jax.tree.map(lambda x: x.shape, ckpt.params)
     if expected != got:
@@ -68,4 +104,13 @@ def load_wbc(run_dir: str | Path, step: int | None = None) -> WBCPolicy:
             f"{run_dir}: checkpoint param shapes {got} do not match the config's {expected}"
         )
     policy = make_policy(ckpt.params, ckpt.normalizer, nets, deterministic=True)
-    return WBCPolicy(task=task, ppo=ppo, policy=policy, step=ckpt.step, run_dir=run_dir)
+    return WBCPolicy(
+        task=task,
+        ppo=ppo,
+        policy=policy,
+        step=ckpt.step,
+        run_dir=run_dir,
+        nets=nets,
+        params=ckpt.params,
+        normalizer=ckpt.normalizer,
+    )

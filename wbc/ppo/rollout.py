@@ -12,7 +12,7 @@ import jax.numpy as jnp
 
 from envs.wrappers import TrainingEnv, TrainingState
 from wbc.networks import PPONetworks, gaussian_log_prob
-from wbc.ppo.normalizer import ObsNormalizer
+from wbc.normalizer import ObsNormalizer
 from wbc.types import Params, Transition
 
 

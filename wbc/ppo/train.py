@@ -61,9 +61,10 @@ from wbc.checkpoint import (
     write_config,
 )
 from wbc.networks import PPONetworks, make_networks
+from wbc.normalizer import ObsNormalizer
+from wbc.policy import make_policy
 from wbc.ppo.config import PPOConfig
 from wbc.ppo.losses import PPOBatch, compute_gae, ppo_loss
-from wbc.ppo.normalizer import ObsNormalizer
 from wbc.ppo.rollout import rollout
 from wbc.types import Metrics, Params
 
@@ -388,32 +389,6 @@ def _rollout_metrics(traj: Any, advantages: jax.Array, returns: jax.Array) -> Me
     for name, value in traj.metrics.items():
         metrics[name] = jnp.mean(value)
     return metrics
-
-
-def make_policy(
-    params: Params, normalizer: ObsNormalizer, nets: PPONetworks, deterministic: bool = True
-) -> Callable[..., jax.Array]:
-    """A policy function for evaluation and deployment.
-
-    Args:
-      params: `{"actor", ...}` params.
-      normalizer: observation statistics (read only).
-      nets: the networks.
-      deterministic: act with the Gaussian mean; else sample (then pass a key).
-
-    Returns:
-      `policy(obs_actor (..., actor_size), key=None) -> action (..., A)`.
-    """
-
-    def policy(obs_actor: jax.Array, key: jax.Array | None = None) -> jax.Array:
-        mean, log_std = nets.policy(params, normalizer.normalize_actor(obs_actor))
-        if deterministic:
-            return mean
-        if key is None:
-            raise ValueError("a stochastic policy needs a PRNG key")
-        return mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape)
-
-    return policy
 
 
 def make_evaluator(

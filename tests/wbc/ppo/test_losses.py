@@ -17,7 +17,7 @@ from wbc.networks import (
 )
 from wbc.ppo.config import PPOConfig
 from wbc.ppo.losses import PPOBatch, clipped_surrogate, compute_gae, ppo_loss, value_loss
-from wbc.ppo.normalizer import ObsNormalizer, RunningStats
+from wbc.normalizer import ObsNormalizer, RunningStats
 from wbc.ppo.train import adapt_learning_rate
 
 
