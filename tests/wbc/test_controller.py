@@ -9,7 +9,7 @@ import pytest
 from envs import robot
 from wbc.command import Command
 from wbc.controller import DecoupledController, command_frame
-from wbc.task import CommandConfig
+from wbc.task.config import CommandConfig
 from wbc.teleop.transforms import mat_to_quat
 
 CONTROL_HZ = 50.0
@@ -110,7 +110,7 @@ def test_shipped_wbc_policy_reaches_and_stands_in_a_full_collision_scene():
     cmd, _ = _goal_command(model, data, gripper=1.0)
     start = data.site_xpos[idx.ee_site].copy()
     ctl = WholeBodyPolicyController(SHIPPED_WBC)
-    assert ctl.command_cfg == ctl.env.cfg.command
+    assert ctl.command_cfg == ctl.cfg.command
     ctl.reset(model, data)
     ctrl = _run(model, data, ctl, cmd, steps=150)  # 3 s
     origin, frame_rot = command_frame(data, idx.trunk_body, ctl.command_cfg)
@@ -145,15 +145,15 @@ def test_arm_residual_gain_scales_only_the_policys_arm_residual():
         ctl.reset(model, data)
         ctrls.append(ctl(data, cmd))
         ctls.append(ctl)
-    scale = ctls[0].env.cfg.arm_residual_scale
-    residual = scale * ctls[0]._last_action[12:]
+    scale = ctls[0].cfg.arm_residual_scale
+    residual = scale * ctls[0].last_action[12:]
     assert np.abs(residual).max() > 1e-3, "the policy's arm residual is zero here: no test"
     for ctl, ctrl in zip(ctls, ctrls, strict=True):
-        np.testing.assert_array_equal(ctl._last_action, ctls[0]._last_action)
+        np.testing.assert_array_equal(ctl.last_action, ctls[0].last_action)
         np.testing.assert_array_equal(ctrl[idx.leg_ctrl], ctrls[0][idx.leg_ctrl])
-        np.testing.assert_allclose(ctl._arm_ik, ctls[0]._arm_ik)
+        np.testing.assert_allclose(ctl.arm_ik, ctls[0].arm_ik)
         lo, hi = model.jnt_range[[model.joint(n).id for n in robot.ARM_JOINTS]].T
-        expected = np.clip(ctl._arm_ik + ctl.arm_residual_gain * residual, lo, hi)
+        expected = np.clip(ctl.arm_ik + ctl.arm_residual_gain * residual, lo, hi)
         np.testing.assert_allclose(ctrl[idx.arm_ctrl], expected, atol=1e-6)
 
 
@@ -175,3 +175,25 @@ def test_make_controller_names_a_gain_given_to_a_controller_without_a_residual()
     assert demo_arm_residual_gain("wbc", None) == DEMO_ARM_RESIDUAL_GAIN
     assert demo_arm_residual_gain("wbc", 0.7) == 0.7
     assert demo_arm_residual_gain("decoupled", None) is None
+
+
+def test_make_controller_finds_the_shipped_wbc_from_any_directory(tmp_path, monkeypatch):
+    """The default checkpoint resolves from the package, not from the current directory."""
+    import inspect
+
+    from wbc.controller import DEFAULT_WBC_CHECKPOINT, WholeBodyPolicyController, make_controller
+
+    default = inspect.signature(make_controller).parameters["checkpoint"].default
+    assert default == DEFAULT_WBC_CHECKPOINT == SHIPPED_WBC
+    monkeypatch.chdir(tmp_path)
+    ctl = make_controller("wbc")
+    assert isinstance(ctl, WholeBodyPolicyController)
+
+
+def test_policy_controller_call_before_reset_raises():
+    from wbc.controller import WholeBodyPolicyController
+
+    model, data = _robot()
+    cmd, _ = _goal_command(model, data, gripper=0.0)
+    with pytest.raises(RuntimeError, match="reset"):
+        WholeBodyPolicyController(SHIPPED_WBC)(data, cmd)

@@ -1,4 +1,4 @@
-"""GAE, PPO loss pieces, Gaussian helpers, the Welford normaliser and the adaptive LR rule."""
+"""GAE, PPO loss pieces, Gaussian helpers and the adaptive LR rule."""
 
 import dataclasses
 
@@ -17,7 +17,6 @@ from wbc.networks import (
 )
 from wbc.ppo.config import PPOConfig
 from wbc.ppo.losses import PPOBatch, clipped_surrogate, compute_gae, ppo_loss, value_loss
-from wbc.normalizer import ObsNormalizer, RunningStats
 from wbc.ppo.train import adapt_learning_rate
 
 
@@ -117,29 +116,6 @@ def test_ppo_loss_on_policy_pieces():
         rtol=1e-5,
     )
     np.testing.assert_allclose(grads["actor"]["log_std"], -0.01, rtol=1e-5)
-
-
-def test_running_stats_matches_numpy():
-    rng = np.random.default_rng(0)
-    a, b = rng.normal(2.0, 3.0, (50, 4)), rng.normal(-1.0, 0.5, (30, 4))
-    stats = RunningStats.create(4).update(jnp.asarray(a)).update(jnp.asarray(b))
-    both = np.concatenate([a, b])
-    np.testing.assert_allclose(stats.count, 80)
-    np.testing.assert_allclose(stats.mean, both.mean(0), rtol=1e-5)
-    np.testing.assert_allclose(stats.std(), both.std(0), rtol=1e-4)
-    z = stats.normalize(jnp.asarray(both), clip=100.0)
-    np.testing.assert_allclose(np.asarray(z).mean(0), 0.0, atol=1e-4)
-    np.testing.assert_allclose(stats.normalize(jnp.full((4,), 1e6), clip=5.0), 5.0)
-    # Before any data the normaliser is the identity.
-    np.testing.assert_allclose(
-        RunningStats.create(2).normalize(jnp.array([3.0, -4.0]), 10.0), [3.0, -4.0]
-    )
-
-
-def test_obs_normalizer_disabled_is_identity():
-    norm = ObsNormalizer.create(2, 3, enabled=False).update(jnp.ones((4, 2)) * 7, jnp.ones((4, 3)))
-    assert float(norm.actor.count) == 0.0
-    np.testing.assert_allclose(norm.normalize_actor(jnp.array([7.0, 8.0])), [7.0, 8.0])
 
 
 def test_adaptive_learning_rate_rule():

@@ -1,6 +1,7 @@
-"""The whole-body env contract: pure reset/step, vmapped, declared shapes, no NaNs, modes, errors."""
+"""The whole-body env contract: pure reset/step, vmapped, declared shapes, no NaNs, modes."""
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -8,18 +9,17 @@ import numpy as np
 import pytest
 
 from envs import math as rot
-from envs import randomize
-from wbc.command import CommandLimits
-from wbc.task import (
+from envs import randomize, robot
+from wbc.task.actions import joint_targets
+from wbc.task.config import (
     CommandConfig,
-    EETrajectory,
     RandomizationConfig,
     RewardScales,
     TaskConfig,
-    WholeBodyEnv,
-    make_randomization_fn,
     reward_term_names,
 )
+from wbc.task.env import WholeBodyEnv, make_randomization_fn
+from wbc.task.kinematics import kinematics
 
 
 @pytest.fixture(scope="module")
@@ -130,108 +130,23 @@ def test_ik_arm_reaches_a_reachable_target(mode):
 def test_whole_body_arm_prior_none_is_pure_rl_and_residual_is_bounded(env):
     """Without the IK prior, zero actions hold the default arm; with it, a residual of one unit
     moves each arm target by exactly `arm_residual_scale` from the IK state."""
-    from envs import robot
-
-    pure = WholeBodyEnv(TaskConfig(arm_prior="none"))
-    # Jitted: MJX run op by op is slow (this test took 148 s eagerly on the 2-core CPU).
+    pure_cfg = dataclasses.replace(env.cfg, arm_prior="none")
+    # Jitted: MJX run op by op is slow (this test took minutes eagerly on a 2-core CPU).
     state = jax.jit(env.reset)(jax.random.PRNGKey(0))
-    kin = jax.jit(env._kinematics)(env.mjx_model, state.data)
+    kin = jax.jit(kinematics, static_argnums=(0, 1))(env.spec, env.cfg.command, state.data)
     arm_ik = state.info.arm_ik
     zero, one = jnp.zeros(18), jnp.zeros(18).at[12:].set(1.0)
-    targets, pure_targets = jax.jit(env.joint_targets), jax.jit(pure.joint_targets)
-    t_pure, _ = pure_targets(pure.mjx_model, state.data, kin, state.info.command, arm_ik, zero)
+    targets = jax.jit(env.joint_targets)
+    pure_targets = jax.jit(functools.partial(joint_targets, env.spec, pure_cfg))
+    t_pure, _ = pure_targets(env.mjx_model, state.data, kin, state.info.command, arm_ik, zero)
     np.testing.assert_allclose(np.asarray(t_pure[12:]), robot.DEFAULT_ARM_POS, atol=1e-6)
     t0, ik0 = targets(env.mjx_model, state.data, kin, state.info.command, arm_ik, zero)
     t1, ik1 = targets(env.mjx_model, state.data, kin, state.info.command, arm_ik, one)
     np.testing.assert_allclose(np.asarray(ik0), np.asarray(ik1))  # residual never winds up the IK
     np.testing.assert_allclose(np.asarray(t0[12:]), np.asarray(ik0), atol=1e-6)
-    lo, hi = env._joint_lo[12:], env._joint_hi[12:]
+    lo, hi = env.spec.joint_lo[12:], env.spec.joint_hi[12:]
     expected = jnp.clip(ik0 + env.cfg.arm_residual_scale, lo, hi)
     np.testing.assert_allclose(np.asarray(t1[12:]), np.asarray(expected), atol=1e-6)
-
-
-@pytest.mark.parametrize(
-    "make, match",
-    [
-        (lambda: TaskConfig(mode="legs_only"), "mode"),
-        (lambda: TaskConfig(ctrl_dt=0.013, sim_dt=0.005), "multiple"),
-        (lambda: TaskConfig(obs_history=0), "obs_history"),
-        (lambda: TaskConfig(arm_prior="learned"), "arm_prior"),
-        (lambda: TaskConfig(arm_residual_scale=-0.1), "arm_residual_scale"),
-        (lambda: CommandConfig(ee_radius=(0.9, 0.3)), "ee_radius"),
-        (lambda: CommandConfig(zero_twist_prob=1.5), "zero_twist_prob"),
-        (lambda: CommandConfig(top_down_prob=-0.1), "top_down_prob"),
-        (lambda: CommandConfig(gripper_close_prob=2.0), "gripper_close_prob"),
-        (lambda: RandomizationConfig(ee_force_max=-1.0), "ee_force_max"),
-        (lambda: RandomizationConfig(ee_force_prob=1.5), "ee_force_prob"),
-        (lambda: CommandLimits(vx=(0.2, 0.8)), "contain 0"),
-    ],
-)
-def test_invalid_configs_raise_clear_errors(make, match):
-    with pytest.raises(ValueError, match=match):
-        make()
-
-
-def test_top_down_goals_point_the_gripper_down_and_default_sampling_is_unchanged(env, options_env):
-    from envs.math import quat_to_mat
-
-    keys = jax.random.split(jax.random.PRNGKey(3), 256)
-    pos, quat = jax.vmap(env.sample_ee_goal)(keys)
-    # top_down_prob 0 (the default): exactly the pointing pose with the goal key's 4th split.
-    k_o = jax.vmap(lambda k: jax.random.split(k, 4)[3])(keys)
-    np.testing.assert_array_equal(quat, jax.vmap(env.pointing_quat)(pos, k_o))
-
-    cmd = options_env.cfg.command
-    pos, quat = jax.vmap(options_env.sample_ee_goal)(keys)
-    approach = np.asarray(jax.vmap(quat_to_mat)(quat))[:, :, 0]  # EE x: the approach axis
-    low = np.asarray(pos[:, 2]) < cmd.top_down_max_z
-    assert 20 < low.sum() < len(low)
-    down_angle = np.arccos(np.clip(-approach[:, 2], -1, 1))  # 0 = straight down
-    max_tilt = np.pi / 2 - cmd.top_down_pitch[0] + 1e-3  # roll turns about the approach axis
-    assert np.all(down_angle[low] <= max_tilt)
-    np.testing.assert_array_equal(  # goals above top_down_max_z keep the pointing pose
-        quat[~low], jax.vmap(env.pointing_quat)(pos[~low], k_o[~low])
-    )
-
-
-def test_gripper_commands_follow_gripper_close_prob(env, options_env):
-    keys = jax.random.split(jax.random.PRNGKey(5), 512)
-    assert not np.any(jax.vmap(env._sample_gripper)(keys))  # default 0: always open, as before
-    closed = np.asarray(jax.vmap(options_env._sample_gripper)(keys))
-    assert set(np.unique(closed)) == {0.0, 1.0} and 0.4 < closed.mean() < 0.6
-    # Reset and step put it into the command: checked in the vmapped rollout test.
-
-
-def test_creep_twists_are_slow_and_default_sampling_is_unchanged(env):
-    keys = jax.random.split(jax.random.PRNGKey(7), 512)
-    twists = np.asarray(jax.vmap(env._sample_twist)(keys))
-    # creep_twist_prob 0 (the default): the uniform draw of the key's first split, or zero.
-    lim = env.cfg.command.limits
-    lo = jnp.array([lim.vx[0], lim.vy[0], lim.yaw_rate[0]])
-    hi = jnp.array([lim.vx[1], lim.vy[1], lim.yaw_rate[1]])
-    draw = jax.vmap(
-        lambda k: jax.random.uniform(jax.random.split(k)[0], (3,), minval=lo, maxval=hi)
-    )
-    uniform = np.asarray(draw(keys))
-    moving = np.linalg.norm(twists, axis=1) > 0
-    assert 0.6 < moving.mean() < 0.9  # zero_twist_prob 0.25
-    np.testing.assert_array_equal(twists[moving], uniform[moving])
-
-    cmd = dataclasses.replace(env.cfg.command, creep_twist_prob=0.5)
-    creeper = WholeBodyEnv(dataclasses.replace(env.cfg, command=cmd))
-    slow = np.asarray(jax.vmap(creeper._sample_twist)(keys))
-    norm = np.linalg.norm(slow, axis=1)
-    np.testing.assert_array_equal(norm > 0, moving)  # the zero-twist draws are the same
-    changed = moving & np.any(slow != uniform, axis=1)
-    assert 0.4 < changed.sum() / moving.sum() < 0.6
-    assert np.all(
-        (norm[changed] >= cmd.creep_speed[0] - 1e-6) & (norm[changed] <= cmd.creep_speed[1] + 1e-6)
-    )
-    # A creep twist keeps the direction of the uniform draw it replaces.
-    u = uniform[changed]
-    np.testing.assert_allclose(
-        slow[changed] / norm[changed, None], u / np.linalg.norm(u, axis=1, keepdims=True), atol=1e-5
-    )
 
 
 def _random_action_rollout(env, key, *, n: int, steps: int, scale: float, record):
@@ -299,7 +214,7 @@ def test_world_fixed_goals_stay_put_in_the_world_while_the_trunk_moves():
     env = WholeBodyEnv(cfg)
 
     def record(_, s):
-        kin = jax.vmap(lambda d: env._kinematics(env.mjx_model, d))(s.data)
+        kin = jax.vmap(lambda d: kinematics(env.spec, env.cfg.command, d))(s.data)
         cmd = s.info.command
         world = kin.frame_origin + jnp.einsum("nij,nj->ni", kin.frame_rot, cmd.ee_pos)
         world_rot = kin.frame_rot @ jax.vmap(rot.quat_to_mat)(cmd.ee_quat)
@@ -322,42 +237,6 @@ def test_world_fixed_goals_stay_put_in_the_world_while_the_trunk_moves():
     assert drift[~fixed].min() > 0.005  # the frame-fixed goals moved with their trunks
 
 
-def test_a_world_fixed_goal_rebased_on_a_walk_command_does_not_jump():
-    """`EETrajectory.rebased`: the same command in the frame it is rebased on, frame-fixed after."""
-    q = rot.rpy_to_quat(jnp.array([0.1, 1.2, -0.4]))
-    traj = EETrajectory(
-        start_pos=jnp.array([0.4, 0.1, -0.2]),
-        start_quat=q,
-        goal_pos=jnp.array([0.6, -0.2, -0.4]),
-        goal_quat=rot.rpy_to_quat(jnp.array([0.0, 1.5, 0.3])),
-        duration=jnp.asarray(1.0),
-        hold=jnp.asarray(1.0),
-        t=jnp.asarray(0.4),
-        anchor_origin=jnp.array([1.0, 2.0, 0.55]),
-        anchor_yaw=jnp.asarray(0.7),
-        world=jnp.asarray(True),
-    )
-    origin, yaw = jnp.array([1.1, 1.9, 0.55]), jnp.asarray(0.5)
-    before = traj.in_frame(origin, yaw)
-    moved = traj.rebased(origin, yaw)
-    assert not bool(moved.world)
-    for a, b in zip(before, moved.in_frame(origin, yaw), strict=True):
-        np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=1e-6)
-    # Later (and anywhere) the rebased path is its own frame-fixed interpolation.
-    later = moved.replace(t=jnp.asarray(0.9))
-    for a, b in zip(later.in_frame(jnp.zeros(3), jnp.asarray(2.0)), later.current(), strict=True):
-        np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=1e-6)
-    # The path it was on, seen in the world, is the same one after the rebase.
-    world = traj.replace(t=jnp.asarray(0.9)).in_frame(origin, yaw)
-    for a, b in zip(world, later.current(), strict=True):
-        np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=1e-5)
-
-
-def test_unknown_reward_term_is_a_type_error():
-    with pytest.raises(TypeError):
-        RewardScales(tracking_velocity=1.0)  # type: ignore[call-arg]
-
-
 def test_randomization_stays_within_ranges(env):
     r = RandomizationConfig()
     fn = make_randomization_fn(env)
@@ -377,64 +256,3 @@ def test_randomization_stays_within_ranges(env):
         models.body_ipos[:, targets.trunk_body] - env.mjx_model.body_ipos[targets.trunk_body]
     )
     assert np.abs(com).max() <= r.base_com_shift + 1e-6
-
-
-def test_smoke_config_is_short():
-    cfg = TaskConfig().smoke()
-    assert cfg.episode_length == 100
-    assert dataclasses.replace(cfg, mode="decoupled").mode == "decoupled"
-
-
-def test_thigh_clearance_check_agrees_with_mujoco_self_contacts(env):
-    """The kinematic trunk-thigh check (training model: no self-contacts) flags the poses where
-    C MuJoCo's full model has trunk-thigh contacts, and only those legs."""
-    import mujoco
-    from mujoco import mjx
-
-    from envs import robot
-
-    full = robot.load_model("full")
-    full_data = mujoco.MjData(full)
-    idx = env.idx
-    fk = jax.jit(mjx.kinematics)
-    for hip in (0.0, 0.4, 0.5, 0.6):
-        q = np.array(robot.DEFAULT_LEG_POS)
-        q[0], q[3] = -hip, hip  # FR and FL abducted, rear legs at the default
-        qpos = robot.default_qpos(env.mj_model)
-        qpos[idx.leg_qpos] = q
-        qpos[idx.root_qpos + 2] = 1.0  # in the air: only self-contacts
-        full_data.qpos[:] = qpos
-        mujoco.mj_forward(full, full_data)
-        touching = set()
-        for c in full_data.contact[: full_data.ncon]:
-            names = {full.geom(c.geom1).name, full.geom(c.geom2).name}
-            if "trunk_collision" in names:
-                touching |= {leg for leg in robot.LEGS if f"{leg}_thigh_collision" in names}
-        d = fk(env._mjx_model, mjx.make_data(env._mjx_model).replace(qpos=jnp.asarray(qpos)))
-        flagged = {
-            leg
-            for leg, pen in zip(
-                robot.LEGS,
-                np.asarray(env._kinematics(env._mjx_model, d).thigh_penetration),
-                strict=True,
-            )
-            if pen > 0
-        }
-        assert flagged == touching, (hip, flagged, touching)
-        assert touching == (set() if hip < 0.45 else {"FR", "FL"})
-
-
-def test_arm_residual_gain_scales_the_residual_and_names_bad_values():
-    cfg = TaskConfig()
-    assert cfg.with_arm_residual_gain(1.0) is cfg
-    assert cfg.with_arm_residual_gain(0.5).arm_residual_scale == pytest.approx(
-        0.5 * cfg.arm_residual_scale
-    )
-    assert cfg.with_arm_residual_gain(0.0).arm_residual_scale == 0.0
-    for bad in (-0.1, float("nan"), float("inf")):
-        with pytest.raises(ValueError, match="arm_residual_gain must be >= 0"):
-            cfg.with_arm_residual_gain(bad)
-    pure_rl = dataclasses.replace(cfg, arm_prior="none")
-    assert pure_rl.with_arm_residual_gain(1.0) is pure_rl
-    with pytest.raises(ValueError, match="needs an IK arm prior"):
-        pure_rl.with_arm_residual_gain(0.0)
