@@ -8,8 +8,8 @@ A run directory holds `config.json` (the full config, written once) and
   abstract target so shardings are preserved;
 * `env`: the batched env state (physics, task carry, per-env randomised models), stored the same
   way (orbax cannot store the zero-size arrays `mjx.Data` carries, so those are rebuilt from the
-  target). With it `--resume` continues bit-for-bit. It is by far the largest item (about 415 MB
-  at 8192 whole-body envs), so it may be dropped to move a run between machines
+  target). With it `--resume` continues bit-for-bit. It is by far the largest item (it grows
+  with the number of envs and their randomised models), so it may be dropped to move a run between machines
   (`tar --exclude='*/env'`): `--resume` then restores the learner and resets the envs afresh;
 * `policy`: just `{"params", "normalizer"}` as plain nested dicts, loadable without building
   the env or the trainer (deploy, export, tests on CPU);

@@ -22,6 +22,7 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
+from mujoco import mjx
 
 import wbc
 from envs import math as rot
@@ -30,6 +31,8 @@ from wbc.command import Command
 from wbc.ik import dls_step
 from wbc.task.commands import command_frame as frame_of_trunk
 from wbc.task.config import CommandConfig
+from wbc.task.deploy import ControllerState, RobotState, deploy_step, initial_controller_state
+from wbc.task.kinematics import RobotSpec, training_model
 
 DEFAULT_WBC_CHECKPOINT = Path(wbc.__file__).resolve().parents[1] / "checkpoints" / "wbc"
 """The shipped WBC, found from the package (not from the current directory)."""
@@ -128,8 +131,8 @@ class DecoupledController:
 # The scripted experts collect and are measured with this arm residual gain
 # (`collect_demos.py`, `expert_success.py`): with the shipped policy the residual is what makes
 # the hand sway at table height and at the floor, and with the IK arm prior alone the grasps
-# succeed more often, the door no less (docs/BENCHMARKS.md, "The arm residual at deploy"). A
-# later policy with a steadier residual may want 1 (as trained).
+# succeed more often, the door no less (docs/BENCHMARKS.md). A later policy with a steadier
+# residual may want 1 (as trained).
 DEMO_ARM_RESIDUAL_GAIN = 0.0
 
 
@@ -155,15 +158,11 @@ class WholeBodyPolicyController:
         the IK integrator alone while the policy still drives the legs, and so the trunk's
         pitch and height for the arm, from the same observations. The policy sees its own
         unscaled action as its last action, as in training. A residual that sways the hand
-        costs grasps (docs/BENCHMARKS.md, "The arm residual at deploy").
+        costs grasps (docs/BENCHMARKS.md).
     """
 
     def __init__(self, checkpoint_dir: str | Path, arm_residual_gain: float = 1.0):
-        from mujoco import mjx
-
-        from wbc.policy import load_wbc
-        from wbc.task.deploy import deploy_step
-        from wbc.task.kinematics import RobotSpec, training_model
+        from wbc.policy import load_wbc  # orbax: imported by the controllers that load one
 
         loaded = load_wbc(checkpoint_dir)
         task_cfg = loaded.task
@@ -185,11 +184,11 @@ class WholeBodyPolicyController:
         self._model = mjx.put_model(mj_model)
         self._step = jax.jit(functools.partial(deploy_step, loaded.policy, self.spec, task_cfg))
         self._r: _SceneRobot | None = None
-        self._state = None
+        self._state: ControllerState | None = None
 
     @property
-    def state(self):
-        """The `wbc.task.deploy.ControllerState` after the last call (None before `reset`)."""
+    def state(self) -> ControllerState | None:
+        """The controller state after the last call (None before `reset`)."""
         return self._state
 
     @property
@@ -202,20 +201,16 @@ class WholeBodyPolicyController:
         """(6,) the arm IK integrator: the arm targets before the policy's residual."""
         return np.asarray(self._require_state().arm_ik)
 
-    def _require_state(self):
+    def _require_state(self) -> ControllerState:
         if self._r is None or self._state is None:
             raise RuntimeError("WholeBodyPolicyController.reset(model, data) must be called first")
         return self._state
 
     def reset(self, mj_model: mujoco.MjModel, mj_data: mujoco.MjData) -> None:
-        from wbc.task.deploy import initial_controller_state
-
         self._r = _SceneRobot(mj_model)
         self._state = initial_controller_state(self.cfg, mj_data.qpos[self._r.idx.arm_qpos])
 
     def __call__(self, mj_data: mujoco.MjData, command: Command) -> np.ndarray:
-        from wbc.task.deploy import RobotState
-
         state = self._require_state()
         r = self._r
         assert r is not None

@@ -27,24 +27,25 @@ def clip_action(action: jax.Array) -> jax.Array:
 
 
 def ik_delta(
-    spec: RobotSpec,
-    cfg: TaskConfig,
+    idx: robot.RobotIndex,
     model: mjx.Model,
     data: mjx.Data,
     kin: Kinematics,
     command: Command,
+    *,
+    damping: float,
 ) -> jax.Array:
     """(6,) DLS step of the arm joints towards the commanded EE pose (world-frame error, the
-    Jacobian of `data`, which needs its subtree CoMs and motion dofs)."""
+    Jacobian of `data`, which needs its subtree CoMs and motion dofs; DLS `damping` lambda)."""
     target_pos = kin.frame_origin + kin.frame_rot @ command.ee_pos
     target_rot = kin.frame_rot @ rot.quat_to_mat(command.ee_quat)
     err = jnp.concatenate(
         [target_pos - kin.ee_pos_world, rot.rotation_error(kin.ee_rot_world, target_rot)]
     )
-    jacp, jacr = mjx.jac(model, data, kin.ee_pos_world, spec.idx.link06_body)
-    dofs = spec.idx.arm_dof
+    jacp, jacr = mjx.jac(model, data, kin.ee_pos_world, idx.link06_body)
+    dofs = idx.arm_dof
     jac = jnp.concatenate([jacp[dofs].T, jacr[dofs].T], axis=0)  # (6, 6)
-    return dls_step(jac, err, cfg.ik_damping, max_step=0.3)
+    return dls_step(jac, err, damping, max_step=0.3)
 
 
 def joint_targets(
@@ -82,8 +83,8 @@ def joint_targets(
     )
     scale = jnp.asarray(robot.LEG_ACTION_SCALE + robot.ARM_ACTION_SCALE)
     if cfg.mode != "whole_body" or cfg.arm_prior == "ik":
-        step = cfg.ik_gain * ik_delta(spec, cfg, model, data, kin, command)
-        arm_ik = jnp.clip(arm_ik + step, lo[12:], hi[12:])
+        delta = ik_delta(spec.idx, model, data, kin, command, damping=cfg.ik_damping)
+        arm_ik = jnp.clip(arm_ik + cfg.ik_gain * delta, lo[12:], hi[12:])
     if cfg.mode == "whole_body":
         legs = default_leg + scale[:12] * action[:12]
         if cfg.arm_prior == "ik":
