@@ -36,9 +36,9 @@ import jax  # noqa: E402
 from experiments.cli import Flat, parse_with_preset  # noqa: E402
 from wbc import report  # noqa: E402
 from wbc.networks import NetworkConfig  # noqa: E402
+from wbc.policy import make_policy  # noqa: E402
 from wbc.ppo.config import PPOConfig, config_from_dict  # noqa: E402
 from wbc.ppo.loop import train  # noqa: E402
-from wbc.ppo.train import make_policy  # noqa: E402
 from wbc.task import TaskConfig, WholeBodyEnv, make_randomization_fn  # noqa: E402
 
 Preset = Literal["default", "smoke", "cpu", "full"]

@@ -10,9 +10,9 @@ from jax.sharding import Mesh
 
 from envs.wrappers import TrainingEnv
 from wbc.networks import PPONetworks
-from wbc.ppo.normalizer import ObsNormalizer
+from wbc.normalizer import ObsNormalizer
+from wbc.policy import make_policy
 from wbc.ppo.sharding import shard_env_state
-from wbc.ppo.train import make_policy
 from wbc.types import Metrics, Params
 
 

@@ -21,8 +21,8 @@ from flax import struct
 from envs.wrappers import TrainingEnv, TrainingState
 from wbc.checkpoint import PolicyCheckpoint
 from wbc.networks import PPONetworks
+from wbc.normalizer import ObsNormalizer
 from wbc.ppo.config import PPOConfig
-from wbc.ppo.normalizer import ObsNormalizer
 from wbc.types import Params
 
 

@@ -18,9 +18,9 @@ import pytest
 import wbc.ppo.loop as ppo_loop
 from envs.toy import PointMass
 from wbc.checkpoint import load_policy, read_config
+from wbc.policy import make_policy
 from wbc.ppo.config import PPOConfig
 from wbc.ppo.loop import NonFiniteError, train
-from wbc.ppo.train import make_policy
 
 ITERS = 30
 
