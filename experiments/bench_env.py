@@ -29,7 +29,8 @@ import jax
 import jax.numpy as jnp
 
 from experiments.cli import parse
-from wbc.task import Mode, TaskConfig, WholeBodyEnv, make_randomization_fn
+from wbc.task.config import Mode, TaskConfig
+from wbc.task.env import WholeBodyEnv, make_randomization_fn
 
 
 @dataclasses.dataclass(frozen=True)

@@ -62,7 +62,7 @@ from skills.act.backbone import load_backbone
 from skills.act.config import ACTConfig, ACTSpec
 from skills.act.model import init_act, make_act, token_grid
 from skills.act.policy import SkillObservation, SkillPolicy
-from skills.data import NormStats
+from skills.data.normalize import NormStats
 from skills.encoders import EncoderConfig
 from skills.encoders.api import ImageEncoder
 from skills.encoders.layers import ATTENTION_IMPLS, check_attention_impl

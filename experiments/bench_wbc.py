@@ -103,7 +103,8 @@ class BenchWBCConfig:
 
 def our_env_factory(tiny: bool) -> tuple[Any, RandomizationFn | None]:
     """The env our trainer is benchmarked on (the whole-body env) and its randomization."""
-    from wbc.task import TaskConfig, make_env, make_randomization_fn
+    from wbc.task.config import TaskConfig
+    from wbc.task.env import make_env, make_randomization_fn
 
     cfg = TaskConfig().smoke() if tiny else TaskConfig()
     env = make_env(cfg)

@@ -43,7 +43,7 @@ import numpy as np  # noqa: E402
 from envs.render import CameraConfig, CameraRenderer  # noqa: E402
 from envs.scenes import SCENES, make_scene  # noqa: E402
 from experiments.cli import ControllerArgs, Flat, parse  # noqa: E402
-from skills.data import EpisodeData, read_episode, write_episode  # noqa: E402
+from skills.data.episodes import EpisodeData, read_episode, write_episode  # noqa: E402
 from wbc.teleop.experts.config import expert_config_for  # noqa: E402
 from wbc.teleop.experts.registry import make_expert  # noqa: E402
 from wbc.teleop.rollout import RolloutConfig, run_episode  # noqa: E402

@@ -40,7 +40,8 @@ from wbc.command import Command
 from wbc.controller import command_frame
 from wbc.eval.grid import EvalConfig, reach_targets
 from wbc.eval.stats import window_sway
-from wbc.task import FALL_HEIGHT, FALL_UPRIGHT, CommandConfig, TaskConfig, WholeBodyEnv
+from wbc.task.config import FALL_HEIGHT, FALL_UPRIGHT, CommandConfig, TaskConfig
+from wbc.task.env import WholeBodyEnv
 from wbc.teleop.experts.config import expert_config_for
 from wbc.teleop.experts.poses import base_pose, ee_pose, world_to_command
 

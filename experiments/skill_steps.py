@@ -14,12 +14,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from skills.act.arrays import TrainArrays
 from skills.act.config import ACTConfig, ACTSpec
 from skills.act.features import make_feature_fn
 from skills.act.loss import ACTBatch
 from skills.act.model import PolicyInputs, make_act
 from skills.act.train import (
-    TrainArrays,
     TrainConfig,
     TrainState,
     compiled_steps,

@@ -33,6 +33,7 @@ import jax
 import numpy as np
 
 from experiments.cli import parse_with_preset
+from skills.act.arrays import episode_texts, make_train_arrays, split_episodes
 from skills.act.backbone import load_backbone
 from skills.act.checkpoint import (
     CheckpointError,
@@ -44,20 +45,10 @@ from skills.act.checkpoint import (
 from skills.act.config import ACTConfig, ACTSpec
 from skills.act.features import build_feature_cache
 from skills.act.model import init_act, make_act
-from skills.act.train import (
-    TrainConfig,
-    episode_texts,
-    fit,
-    make_train_arrays,
-    split_episodes,
-)
-from skills.data import (
-    NormStats,
-    dataset_norm_stats,
-    episode_paths,
-    load_dataset,
-    write_synthetic_dataset,
-)
+from skills.act.train import TrainConfig, fit
+from skills.data.dataset import episode_paths, load_dataset
+from skills.data.normalize import NormStats, dataset_norm_stats
+from skills.data.synthetic import write_synthetic_dataset
 from skills.encoders import EncoderConfig
 from skills.encoders.layers import check_attention_impl
 

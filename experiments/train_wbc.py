@@ -39,7 +39,8 @@ from wbc.networks import NetworkConfig  # noqa: E402
 from wbc.policy import make_policy  # noqa: E402
 from wbc.ppo.config import PPOConfig, config_from_dict  # noqa: E402
 from wbc.ppo.loop import train  # noqa: E402
-from wbc.task import TaskConfig, WholeBodyEnv, make_randomization_fn  # noqa: E402
+from wbc.task.config import TaskConfig  # noqa: E402
+from wbc.task.env import WholeBodyEnv, make_randomization_fn  # noqa: E402
 
 Preset = Literal["default", "smoke", "cpu", "full"]
 

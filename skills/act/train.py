@@ -22,16 +22,7 @@ import numpy as np
 import optax
 from flax import struct
 
-# merge shim: `episode_texts`, `make_train_arrays`, `split_episodes` and `TrainArrays` are
-# re-exported for importers outside this change; the lead rewrites them
-from skills.act.arrays import (  # noqa: F401
-    TrainArrays,
-    episode_frames,
-    episode_texts,
-    gather_batch,
-    make_train_arrays,
-    split_episodes,
-)
+from skills.act.arrays import TrainArrays, episode_frames, gather_batch
 from skills.act.checkpoint import CheckpointWriter
 from skills.act.config import ACTConfig, ACTSpec
 from skills.act.loss import ACTBatch, act_eval_loss, act_loss

@@ -11,7 +11,7 @@ import pytest  # noqa: E402
 
 from experiments.cli import ControllerArgs  # noqa: E402
 from experiments.collect_demos import CollectConfig, collect, main  # noqa: E402
-from skills.data import END_FRAMES, EpisodeFormatError, read_episode  # noqa: E402
+from skills.data.episodes import END_FRAMES, EpisodeFormatError, read_episode  # noqa: E402
 from wbc.command import COMMAND_SIZE  # noqa: E402
 
 

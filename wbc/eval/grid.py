@@ -25,7 +25,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from wbc.task import MODES, Mode, WholeBodyEnv
+from wbc.task.config import MODES, Mode
+from wbc.task.env import WholeBodyEnv
 
 REACH_ORIENTATIONS = ("pointing", "top_down")
 

@@ -26,7 +26,8 @@ from flax import struct
 
 from envs.base import State
 from wbc.eval.grid import NEVER, EvalConfig, EvalGrid
-from wbc.task import Mode, TaskConfig, WBCInfo, WholeBodyEnv
+from wbc.task.config import Mode, TaskConfig
+from wbc.task.env import WBCInfo, WholeBodyEnv
 
 Policy = Callable[[jax.Array], jax.Array]
 """Deterministic `obs_actor (B, actor_size) -> action (B, A)`."""

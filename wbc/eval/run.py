@@ -10,7 +10,8 @@ import jax
 from wbc.eval.grid import EvalConfig, make_grid
 from wbc.eval.rollout import Policy, eval_task, run_grid
 from wbc.eval.stats import EvalResult, ModeResult, summarize
-from wbc.task import Mode, TaskConfig, WholeBodyEnv
+from wbc.task.config import Mode, TaskConfig
+from wbc.task.env import WholeBodyEnv
 
 
 def evaluate_mode(

@@ -7,7 +7,8 @@ import pytest
 
 from wbc.eval.grid import EvalConfig, make_grid
 from wbc.eval.rollout import eval_task, run_grid
-from wbc.task import TaskConfig, WholeBodyEnv
+from wbc.task.config import TaskConfig
+from wbc.task.env import WholeBodyEnv
 
 
 @pytest.fixture(scope="package")

@@ -10,7 +10,8 @@ import pytest
 
 from wbc.eval.grid import EvalConfig
 from wbc.eval.rollout import eval_task, fix_command, run_grid
-from wbc.task import RandomizationConfig, TaskConfig, WholeBodyEnv
+from wbc.task.config import RandomizationConfig, TaskConfig
+from wbc.task.env import WholeBodyEnv
 
 
 def test_arm_only_rollout_keeps_the_grid_command(cfg, env, rollout):

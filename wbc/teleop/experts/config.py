@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from envs.math import wrap_angle
-from wbc.task import CommandConfig
+from wbc.task.config import CommandConfig
 from wbc.teleop.shaping import RateLimits
 from wbc.teleop.sources import OperatorNoise
 

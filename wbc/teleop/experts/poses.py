@@ -9,7 +9,7 @@ import numpy as np
 from envs import robot
 from envs.math import axis_angle_to_mat, mat_to_quat, wrap_angle, yaw_of_mat
 from wbc.controller import command_frame
-from wbc.task import CommandConfig
+from wbc.task.config import CommandConfig
 
 TOP_DOWN = axis_angle_to_mat([0, 1, 0], np.pi / 2)  # gripper x axis pointing down
 FORWARD = np.eye(3)
