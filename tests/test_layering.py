@@ -60,7 +60,7 @@ def test_imports_point_one_way(package):
 
 def test_planner_imports_only_its_allowed_layers():
     """skills/planner imports only skills.registry, skills.interface and wbc.command of ours."""
-    allowed = {"skills.planner", "skills.registry", "skills.interface", "wbc.command", "envs.math"}
+    allowed = {"skills.planner", "skills.registry", "skills.interface", "wbc.command"}
     problems = []
     for path in sorted((REPO / "skills" / "planner").rglob("*.py")):
         for lineno, module in _imports(path):
