@@ -83,7 +83,7 @@ ARM_EFFORT = (30.0, 60.0, 30.0, 30.0, 30.0, 30.0)
 
 @dataclasses.dataclass(frozen=True)
 class SolverSettings:
-    """MuJoCo solver settings; `fast()` is what training uses (see docs/SOLVER_FIDELITY.md)."""
+    """MuJoCo solver settings; `fast()` is what training uses (see docs/notes/solver-settings.md)."""
 
     iterations: int = 50
     ls_iterations: int = 20

@@ -44,11 +44,11 @@ class Args:
       mode: the task's mode.
       physics_only: time only the `mjx.step` substeps (task code excluded).
       out: also append the JSON lines here (None: `$OUT/bench_env.jsonl` if $OUT is set).
-      ls_iterations: solver line-search caps (None: the training task's); docs/SOLVER_FIDELITY.md
+      ls_iterations: solver line-search caps (None: the training task's); docs/notes/solver-settings.md
         says which settings keep the trajectories.
       iterations: solver iteration counts (None: the training task's).
       sim_dt: physics timesteps [s] (None: the task's, 4 substeps per 20 ms control step); 0.01
-        is 2 substeps, whose trajectories SOLVER_FIDELITY.md compares.
+        is 2 substeps, whose trajectories docs/notes/solver-settings.md compares.
     """
 
     num_envs: tuple[int, ...] = (256,)

@@ -131,7 +131,7 @@ class DecoupledController:
 # The scripted experts collect and are measured with this arm residual gain
 # (`collect_demos.py`, `expert_success.py`): with the shipped policy the residual is what makes
 # the hand sway at table height and at the floor, and with the IK arm prior alone the grasps
-# succeed more often, the door no less (docs/BENCHMARKS.md). A later policy with a steadier
+# succeed more often, the door no less (docs/notes/arm-residual.md). A later policy with a steadier
 # residual may want 1 (as trained).
 DEMO_ARM_RESIDUAL_GAIN = 0.0
 
@@ -158,7 +158,7 @@ class WholeBodyPolicyController:
         the IK integrator alone while the policy still drives the legs, and so the trunk's
         pitch and height for the arm, from the same observations. The policy sees its own
         unscaled action as its last action, as in training. A residual that sways the hand
-        costs grasps (docs/BENCHMARKS.md).
+        costs grasps (docs/notes/arm-residual.md).
     """
 
     def __init__(self, checkpoint_dir: str | Path, arm_residual_gain: float = 1.0):

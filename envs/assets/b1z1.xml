@@ -20,7 +20,7 @@
 <mujoco model="b1z1">
   <compiler angle="radian" autolimits="true"/>
   <!-- [VBC-cfg] sim dt 0.005, decimation 4 -> 50 Hz policy. Solver iterations are set per use in
-       envs/robot.py (training: few iterations; see docs/SOLVER_FIDELITY.md). -->
+       envs/robot.py (training: few iterations; see docs/notes/solver-settings.md). -->
   <option timestep="0.005" integrator="implicitfast" cone="pyramidal" iterations="50" ls_iterations="20"/>
   <size memory="2M"/>
 

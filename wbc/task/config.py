@@ -49,7 +49,7 @@ class RewardScales:
     # A narrow kernel on top of the wide one. The wide one (sigma 0.2 m) pays 0.95 at 1 cm and 0.90
     # at 2 cm, so cm-level sway costs almost nothing, and grasps need sub-cm. Alone it lets the
     # policy step on three legs under a zero twist; `feet_off_ground` and `thigh_clearance` below
-    # keep the robot standing still while it tracks (docs/BENCHMARKS.md).
+    # keep the robot standing still while it tracks (docs/notes/wbc-versions.md).
     tracking_ee_pos_fine: float = 2.0
     tracking_ee_ori: float = 0.6
     lin_vel_z: float = -1.0
@@ -127,7 +127,7 @@ class CommandConfig:
     # fixed in the world where it was drawn (`EETrajectory.world`) instead of riding with the
     # trunk, until the twist turns non-zero. The experts and a teleoperator hold grasp points in
     # the world; a policy trained on frame-fixed goals only drifts at zero twist and misses
-    # world-held targets (docs/BENCHMARKS.md). 0 keeps the sampling of the checkpoints trained
+    # world-held targets (docs/notes/hand-steadiness.md). 0 keeps the sampling of the checkpoints trained
     # before this option.
     world_goal_prob: float = 0.0
     ee_traj_seconds: tuple[float, float] = (1.0, 3.0)
