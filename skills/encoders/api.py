@@ -54,7 +54,7 @@ class EncoderConfig:
 
     Attributes:
       backbone: "clip" | "resnet18" | "dinov2".
-      variant: clip "B/16" | "B/32" | "L/14" | "tiny"; dinov2 "S/14" | "B/14" | "tiny";
+      variant: clip "B/16" | "B/32" | "L/14" | "sim" (checkpoints/clip-sim/) | "tiny"; dinov2 "S/14" | "B/14" | "tiny";
         resnet18 "18" | "tiny". `EncoderConfig.default(backbone)` picks the full-size one.
       image_size: square input side in pixels; a multiple of the patch size for ViTs. Positional
         embeddings are interpolated when it differs from the pretraining size.
@@ -367,7 +367,8 @@ def load_pretrained(cfg: EncoderConfig, path: str | os.PathLike) -> Params:
                 f"{path} holds CLIP weights trained with {act!r} but cfg.clip_act is "
                 f"{cfg.clip_act!r}; use EncoderConfig(..., clip_act={act!r})"
             )
-        params = data["params"]
+        # Shipped weights may be stored in float16 (checkpoints/clip-sim/); compute in float32.
+        params = jax.tree.map(lambda a: np.asarray(a, np.float32), data["params"])
         rules.validate_shapes(params, expected_shapes(cfg), f"{cfg.backbone} {cfg.variant}")
     else:
         params, _ = convert_state_dict(cfg, checkpoints.read_state_dict(path))

@@ -74,6 +74,19 @@ CLIP_VARIANTS: dict[str, ClipSpec] = {
     "L/14": ClipSpec(
         width=1024, layers=24, heads=16, patch=14, text_width=768, text_heads=12, embed_dim=768
     ),
+    # Same architecture, small enough to pretrain on rendered sim worlds on a CPU and to ship
+    # (`skills.encoders.simclip`, checkpoints/clip-sim/); 128 px, an 8 x 8 MaskCLIP grid.
+    "sim": ClipSpec(
+        width=256,
+        layers=4,
+        heads=4,
+        patch=16,
+        image_size=128,
+        text_width=128,
+        text_layers=3,
+        text_heads=2,
+        embed_dim=128,
+    ),
     # Same architecture, test-sized: used by the parity tests and smoke configs.
     "tiny": ClipSpec(
         width=64,
