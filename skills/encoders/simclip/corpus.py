@@ -191,8 +191,7 @@ class _Template:
         self.light = self.model.light("sun").id
         self.light_dir = self.model.light_dir[self.light].copy()
         self.renderer = mujoco.Renderer(self.model, cfg.image_size, cfg.image_size)
-        self.option = mujoco.MjvOption()
-        self.option.sitegroup[:] = 0
+        self.option = segmentation_option()
 
     def _home_qpos(self) -> None:
         robot_model = robot.load_model("full")
@@ -274,16 +273,25 @@ def _set_view(rng: np.random.Generator, tpl: _Template, places, wrist: bool) -> 
     return cam
 
 
-def _render(tpl: _Template, cam: int) -> tuple[np.ndarray, np.ndarray]:
-    r = tpl.renderer
-    r.update_scene(tpl.data, camera=cam, scene_option=tpl.option)
-    rgb = r.render().copy()
-    r.enable_segmentation_rendering()
-    r.update_scene(tpl.data, camera=cam, scene_option=tpl.option)
-    seg = r.render().copy()
-    r.disable_segmentation_rendering()
+def render_segmented(
+    renderer: mujoco.Renderer, data: mujoco.MjData, cam: int, option: mujoco.MjvOption
+) -> tuple[np.ndarray, np.ndarray]:
+    """RGB (S, S, 3) uint8 and the geom id of every pixel (S, S) int32 (-1: no geom)."""
+    renderer.update_scene(data, camera=cam, scene_option=option)
+    rgb = renderer.render().copy()
+    renderer.enable_segmentation_rendering()
+    renderer.update_scene(data, camera=cam, scene_option=option)
+    seg = renderer.render().copy()
+    renderer.disable_segmentation_rendering()
     geom = np.where(seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), seg[..., 0], -1)
     return rgb, geom
+
+
+def segmentation_option() -> mujoco.MjvOption:
+    """The policy cameras' scene option: sites hidden (as `envs.render.CameraRenderer`)."""
+    option = mujoco.MjvOption()
+    option.sitegroup[:] = 0
+    return option
 
 
 def _sample(rng: np.random.Generator, tpl: _Template, cfg: CorpusConfig) -> Sample | None:
@@ -293,7 +301,9 @@ def _sample(rng: np.random.Generator, tpl: _Template, cfg: CorpusConfig) -> Samp
     drawn = drawn[: len(places)]
     _set_objects(rng, tpl, drawn, places)
     wrist = rng.random() < cfg.wrist_prob
-    rgb, geom = _render(tpl, _set_view(rng, tpl, places, wrist))
+    rgb, geom = render_segmented(
+        tpl.renderer, tpl.data, _set_view(rng, tpl, places, wrist), tpl.option
+    )
     k = cfg.max_slots
     labels = np.zeros(geom.shape, np.uint8)
     name_id, color_id = np.full(k, -1, np.int16), np.full(k, -1, np.int16)
