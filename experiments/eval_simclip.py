@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import tempfile
 import time
 from pathlib import Path
 from typing import Literal
@@ -77,7 +78,7 @@ def smoke() -> EvalSimclipConfig:
 
 
 def cpu() -> EvalSimclipConfig:
-    return EvalSimclipConfig(preset="cpu")
+    return EvalSimclipConfig(preset="cpu", scene_variants=20)
 
 
 def full() -> EvalSimclipConfig:
@@ -96,7 +97,7 @@ def get_config(preset: Preset = "cpu") -> EvalSimclipConfig:
 
 
 def _corpus_sets(cfg: EvalSimclipConfig, image_size: int) -> dict[str, dict[str, np.ndarray]]:
-    tmp = Path(cfg.out or cfg.checkpoint) / "eval_corpus"
+    tmp = Path(tempfile.mkdtemp(prefix="simclip-eval-"))  # renders never land in the outputs
     sets = {}
     for name, split, n, seed in (("heldout_pairs", "heldout", cfg.heldout_images, 90_001),
                                  ("fresh", "train", cfg.fresh_images, 90_002)):  # fmt: skip

@@ -75,11 +75,11 @@ def smoke() -> TrainSimclipConfig:
     return TrainSimclipConfig(
         preset="smoke",
         variant="tiny",
-        train_images=160,
-        heldout_images=32,
-        shard_size=80,
-        corpus=CorpusConfig(image_size=64, max_objects=3, max_slots=4, samples_per_template=20),
-        train=TrainConfig(batch_size=16, steps=80, lr=2e-3, warmup=10),
+        train_images=64,
+        heldout_images=16,
+        shard_size=32,
+        corpus=CorpusConfig(image_size=64, max_objects=3, max_slots=4, samples_per_template=16),
+        train=TrainConfig(batch_size=16, steps=200, lr=2e-3, warmup=10),
         checkpoint_every=0,
     )
 
@@ -93,8 +93,8 @@ def full() -> TrainSimclipConfig:
     """One H100, within ten minutes including rendering (EGL, 16 rendering processes)."""
     return TrainSimclipConfig(
         preset="full",
-        train_images=96_000,
-        heldout_images=2000,
+        train_images=48_000,
+        heldout_images=1000,
         shard_size=1000,
         workers=14,
         train=TrainConfig(batch_size=256, steps=4000, lr=1e-3, warmup=200),
