@@ -13,7 +13,7 @@ from envs.scenes.base import PALETTE_ID, Obj
 from envs.scenes.tabletop_grasp import TabletopGrasp
 from skills.encoders.api import EncoderConfig, load_pretrained, make_clip
 from skills.encoders.simclip.corpus import render_segmented, segmentation_option
-from skills.encoders.simclip.evaluate import Probe
+from skills.encoders.simclip.evaluate import Probe, pointing
 from skills.encoders.simclip.io import WEIGHTS_FILE, encoder_config_of
 
 SHIPPED = Path(__file__).resolve().parents[4] / "checkpoints" / "clip-sim"
@@ -60,3 +60,9 @@ def test_shipped_maskclip_map_peaks_on_a_red_cube():
     cover = mask.reshape(h, mask.shape[0] // h, w, mask.shape[1] // w).any(axis=(1, 3))
     peak = np.unravel_index(np.argmax(cos), cos.shape)
     assert cover[peak], f"peak at patch {peak}, cube patches {np.argwhere(cover).tolist()}"
+    # The upsampled map's argmax pixel is on the cube, and the cube stands out of the rest of the
+    # map (random-init CLIPs of this size stay near 1 standard deviation; they also often peak
+    # on this salient red patch, so the peak alone says little).
+    assert pointing(cos[None], mask[None])["point_pixel"] == 1.0
+    contrast = (cos[cover].mean() - cos[~cover].mean()) / cos[~cover].std()
+    assert contrast > 2.5, contrast
