@@ -54,8 +54,8 @@ class EncoderConfig:
 
     Attributes:
       backbone: "clip" | "resnet18" | "dinov2".
-      variant: clip "B/16" | "B/32" | "L/14" | "sim" (checkpoints/clip-sim/) | "tiny"; dinov2 "S/14" | "B/14" | "tiny";
-        resnet18 "18" | "tiny". `EncoderConfig.default(backbone)` picks the full-size one.
+      variant: clip "B/16" | "B/32" | "L/14" | "sim" (checkpoints/clip-sim/) | "tiny"; dinov2
+        "S/14" | "B/14" | "tiny"; resnet18 "18" | "tiny". `EncoderConfig.default(backbone)` picks the full-size one.
       image_size: square input side in pixels; a multiple of the patch size for ViTs. Positional
         embeddings are interpolated when it differs from the pretraining size.
       clip_act: CLIP MLP activation: "quick_gelu" for OpenAI CLIP, HF `openai/clip-*` and
