@@ -51,7 +51,8 @@ run_skill() {
     2>&1 | tee "$OUT/bench_skill.log"
 }
 run_render() {
-  if [ -d .gl ]; then
+  # Only on the GPU machine: unpacking the debs into / on a CPU machine replaces its Mesa EGL.
+  if [ -d .gl ] && command -v nvidia-smi >/dev/null; then
     for f in .gl/*.deb; do dpkg -x "$f" /; done
     ldconfig
     export __EGL_VENDOR_LIBRARY_FILENAMES=/usr/share/glvnd/egl_vendor.d/10_nvidia.json
