@@ -10,8 +10,11 @@ Frozen backbone features are computed once and cached (`--cache-dir`, keyed by b
 fingerprint, image size, cameras and dataset); training steps touch only the policy. Outputs in
 `runs/skill/<timestamp>-<name>/`: `config.json`, `metrics.jsonl`, `tb/` (tensorboard), `loss.png`,
 `checkpoints/<step>/` (orbax; embeds the policy config, data spec, backbone record and norm stats).
-Without `--weights` the backbone is randomly initialised from `--backbone-seed` (no pretrained
-weights can be downloaded here; see `skills/encoders` for converting real ones).
+Without `--weights`, `--backbone clip` (the default) uses the shipped sim CLIP
+(`checkpoints/clip-sim/`, variant "sim" at 128 px: a CLIP pretrained on rendered sim scenes, not
+OpenAI's; the run's config.json records it); other backbones, an explicit `--variant`, and the
+smoke preset are randomly initialised from `--backbone-seed` (no pretrained weights can be
+downloaded here; see `docs/WEIGHTS.md` for converting real ones).
 Expected: the smoke preset's val/l1 falls well below its first value (about 1.0, normalised).
 All flags: `--help`; nested policy / optimiser fields are `--act.*` and `--train.*`
 (`--cameras` and `--[no-]cross-attention` override `--act.cameras` / `--act.cross-attention`).
@@ -51,6 +54,9 @@ from skills.data.normalize import NormStats, dataset_norm_stats
 from skills.data.synthetic import write_synthetic_dataset
 from skills.encoders import EncoderConfig
 from skills.encoders.layers import check_attention_impl
+from skills.encoders.simclip.io import SHIPPED_DIR as SIM_CLIP_DIR
+from skills.encoders.simclip.io import WEIGHTS_FILE as SIM_CLIP_WEIGHTS
+from skills.encoders.simclip.io import encoder_config_of
 
 Preset = Literal["default", "smoke"]
 
@@ -69,7 +75,8 @@ class TrainSkillConfig:
         backbone, CPU).
       backbone: frozen image backbone.
       variant: backbone variant (default: the full-size one, "tiny" for the smoke preset).
-      weights: pretrained backbone file (None: random init from `backbone_seed`).
+      weights: pretrained backbone file (None: the shipped sim CLIP for `--backbone clip` without
+        `--variant` outside the smoke preset, else random init from `backbone_seed`).
       backbone_seed: random-init seed of the backbone.
       image_size: backbone input side (default 224, the encoder's smoke size for the smoke preset).
       encoder_dtype: compute dtype of the frozen backbone (`EncoderConfig.dtype`): "bfloat16"
@@ -133,7 +140,30 @@ class TrainSkillConfig:
         return tuple(c.strip() for c in self.cameras.split(","))
 
     @property
+    def uses_sim_clip(self) -> bool:
+        """No weights given for CLIP: the shipped sim CLIP stands in for a pretrained one."""
+        return (
+            self.backbone == "clip"
+            and self.weights is None
+            and self.variant is None
+            and self.preset != "smoke"
+        )
+
+    @property
+    def backbone_weights(self) -> Path | None:
+        if self.uses_sim_clip:
+            return SIM_CLIP_DIR / SIM_CLIP_WEIGHTS
+        return self.weights
+
+    @property
     def encoder_config(self) -> EncoderConfig:
+        if self.uses_sim_clip:  # its variant, size and activation as it was trained
+            return dataclasses.replace(
+                encoder_config_of(SIM_CLIP_DIR),
+                image_size=self.image_size or encoder_config_of(SIM_CLIP_DIR).image_size,
+                dtype=self.encoder_dtype,
+                attention_impl=self.encoder_attention_impl,
+            )
         smoke = EncoderConfig.smoke(self.backbone)
         if self.preset == "smoke":
             variant, size = self.variant or smoke.variant, self.image_size or smoke.image_size
@@ -244,7 +274,9 @@ def main(cfg: TrainSkillConfig) -> dict[str, Any]:
 
     # ---- frozen backbone and its feature cache -----------------------------------------------
     t0 = time.time()
-    backbone = load_backbone(cfg.encoder_config, weights=cfg.weights, seed=cfg.backbone_seed)
+    backbone = load_backbone(
+        cfg.encoder_config, weights=cfg.backbone_weights, seed=cfg.backbone_seed
+    )
     from rich.progress import Progress
 
     with Progress(disable=cfg.quiet, transient=True) as progress:

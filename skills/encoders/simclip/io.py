@@ -18,6 +18,9 @@ from skills.encoders.api import EncoderConfig
 from skills.types import Params
 
 WEIGHTS_FILE = "clip_sim.msgpack"
+# The shipped sim CLIP (checkpoints/clip-sim/), resolved from the package, not the current folder:
+# the default image/text encoder of skill training when no real CLIP weights are given.
+SHIPPED_DIR = Path(__file__).resolve().parents[3] / "checkpoints" / "clip-sim"
 LAYOUT = "simclip"
 
 
