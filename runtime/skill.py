@@ -1,0 +1,155 @@
+"""A learned skill at deploy: an exported skill artifact queried once per control step.
+
+The skill ABI, by function and input/output name (batch dim B first, B = 1 here):
+
+- `chunk` (the entry): inputs `image/<camera>` (B, H, W, 3) float32 from `camera_input` (one per
+  manifest camera), `proprio` (B, S) float32, `text_emb` (B, N, D) float32; outputs `actions`
+  (B, k, A), denormalised, and `end_prob` (B, k), the probability that the skill has ended.
+- `text`: input `tokens` (B, L) int32 CLIP ids; output `text_emb` (B, D). The artifact carries
+  the tokenizer's merges file (`runtime.tokenizer.VOCAB_FILE`), so any object word the planner
+  passes becomes tokens here, with no training code.
+
+`ChunkExecutor` is the deploy-time chunk logic of the manifest's `chunking`: without ensembling a
+chunk is predicted every `action_steps` steps and executed in order; with `ensemble_coeff`, a
+chunk is predicted every step and the overlapping predictions are averaged (`TemporalEnsembler`).
+Each executed step's end probability (ensembled, when ensembling) feeds the end rule
+(`EndDetector`: `end_consecutive` predictions in a row above `end_threshold` stop the skill).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+
+import numpy as np
+
+from runtime.artifact import Artifact
+from runtime.end_signal import EndDetector
+from runtime.ensemble import TemporalEnsembler
+from runtime.manifest import ArtifactError, ChunkSpec
+from runtime.policy import camera_input
+from runtime.tokenizer import VOCAB_FILE, ClipTokenizer
+
+CHUNK_FN, TEXT_FN = "chunk", "text"
+IMAGE_PREFIX, PROPRIO, TEXT_EMB, TOKENS = "image/", "proprio", "text_emb", "tokens"
+ACTIONS, END_PROB = "actions", "end_prob"
+
+Chunk = tuple[np.ndarray, np.ndarray]  # actions (k, A), end probabilities (k,)
+
+
+class ChunkExecutor:
+    """One action per control step from chunks, and when to stop (see the module docstring)."""
+
+    def __init__(self, spec: ChunkSpec):
+        self.spec = spec
+        self.detector = EndDetector(tau=spec.end_threshold, window=spec.end_consecutive)
+        self.ensembler = (
+            None
+            if spec.ensemble_coeff is None
+            else TemporalEnsembler(spec.ensemble_coeff, spec.chunk_size)
+        )
+        self.reset()
+
+    def reset(self) -> None:
+        self.detector.reset()
+        if self.ensembler is not None:
+            self.ensembler.reset()
+        self._pending: list[tuple[np.ndarray, float]] = []
+
+    def step(self, predict: Callable[[], Chunk]) -> tuple[np.ndarray, float, bool]:
+        """(action (A,), end probability, stop); `predict()` is called only when a chunk is due."""
+        if self.ensembler is not None:
+            action, end = self.ensembler.update(*predict())
+        else:
+            if not self._pending:
+                actions, ends = predict()
+                n = self.spec.action_steps
+                self._pending = list(zip(actions[:n], np.asarray(ends[:n]).tolist(), strict=True))
+            action, end = self._pending.pop(0)
+        return action, float(end), self.detector.update(end)
+
+
+class ArtifactSkill:
+    """A loaded skill artifact with its task text, stepped once per control tick.
+
+    Args:
+      artifact: `runtime.load(DIR)` of a skill artifact (kind "skill").
+      texts: the task text(s) (the planner's object words); the first N are used, the last one
+        repeated if fewer, as at training.
+    """
+
+    def __init__(self, artifact: Artifact, texts: Sequence[str] | str = ()):
+        m = artifact.manifest
+        where = str(artifact.directory / "manifest.json")
+        if m.chunking is None or not m.cameras:
+            raise ArtifactError(where, "chunking", "a skill artifact needs chunking and cameras")
+        if m.entry != CHUNK_FN:
+            raise ArtifactError(where, "entry", f"a skill artifact's entry is {CHUNK_FN!r}")
+        self.artifact, self.fn = artifact, artifact.functions[CHUNK_FN]
+        self.cameras = m.cameras
+        specs = {t.name: t for t in self.fn.spec.inputs}
+        # A policy without the image-text map (the ablation) has no `text_emb` input.
+        self.uses_text = TEXT_EMB in specs
+        want = {IMAGE_PREFIX + c.name for c in m.cameras} | {PROPRIO} | (specs.keys() & {TEXT_EMB})
+        if set(specs) != want:
+            raise ArtifactError(where, f"functions.{CHUNK_FN}.inputs", f"expected {sorted(want)}")
+        text_shape = specs[TEXT_EMB].shape[1:] if self.uses_text else (0, 0)
+        self.n_texts, self.text_dim = (int(d) for d in text_shape)
+        self.executor = ChunkExecutor(m.chunking)
+        self._text_emb: np.ndarray | None = None
+        self._tokenizer: ClipTokenizer | None = None
+        if texts and self.uses_text:
+            self.set_texts(texts)
+
+    def text_embeddings(self, texts: Sequence[str]) -> np.ndarray:
+        """(N, D) embeddings of `texts` through the artifact's tokenizer and text tower."""
+        if TEXT_FN not in self.artifact.functions:
+            raise ArtifactError(str(self.artifact.directory), "functions", "no text function")
+        text_fn = self.artifact.functions[TEXT_FN]
+        if self._tokenizer is None:
+            if VOCAB_FILE not in self.artifact.manifest.files:
+                raise ArtifactError(str(self.artifact.directory), f"files.{VOCAB_FILE}", "missing")
+            (tokens,) = text_fn.spec.inputs
+            self._tokenizer = ClipTokenizer(
+                self.artifact.directory / VOCAB_FILE, context_length=int(tokens.shape[1])
+            )
+        return text_fn({TOKENS: self._tokenizer(list(texts))})[TEXT_EMB]
+
+    def set_texts(self, texts: Sequence[str] | str) -> None:
+        texts = [texts] if isinstance(texts, str) else list(texts)
+        if not texts:
+            raise ValueError("a skill needs at least one task text")
+        texts = texts[: self.n_texts]
+        texts += [texts[-1]] * (self.n_texts - len(texts))
+        self._text_emb = self.text_embeddings(texts)[None].astype(np.float32)
+        self.reset()
+
+    def set_text_embeddings(self, text_emb: np.ndarray) -> None:
+        """Use precomputed (N, D) embeddings (e.g. cached per object word) instead of texts."""
+        emb = np.asarray(text_emb, np.float32)
+        if emb.shape != (self.n_texts, self.text_dim):
+            raise ValueError(f"text_emb must be ({self.n_texts}, {self.text_dim}), got {emb.shape}")
+        self._text_emb = emb[None]
+        self.reset()
+
+    def reset(self) -> None:
+        self.executor.reset()
+
+    def predict(self, images: Mapping[str, np.ndarray], proprio: np.ndarray) -> Chunk:
+        """One chunk: actions (k, A) and end probabilities (k,) from uint8 camera images."""
+        if self.uses_text and self._text_emb is None:
+            raise RuntimeError("set the task text first (set_texts / set_text_embeddings)")
+        missing = [c.name for c in self.cameras if c.name not in images]
+        if missing:
+            raise ValueError(f"observation lacks camera(s) {missing}; has {sorted(images)}")
+        inputs = {IMAGE_PREFIX + c.name: camera_input(images[c.name], c) for c in self.cameras}
+        inputs[PROPRIO] = np.asarray(proprio, np.float32)[None]
+        if self.uses_text:
+            inputs[TEXT_EMB] = self._text_emb
+        out = self.fn(inputs)
+        return out[ACTIONS][0], out[END_PROB][0]
+
+    def step(
+        self, images: Mapping[str, np.ndarray], proprio: np.ndarray
+    ) -> tuple[np.ndarray, float, bool]:
+        """(action (A,), end probability, stop) for this control step."""
+        return self.executor.step(lambda: self.predict(images, proprio))

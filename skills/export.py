@@ -1,0 +1,277 @@
+"""A trained CLIP-ACT skill -> a runtime artifact (`runtime.write_artifact`), the skill ABI of
+`runtime.skill`: `chunk` (camera images, proprio, text embeddings -> action chunk, end
+probabilities) and `text` (CLIP tokens -> embedding), plus the tokenizer's merges file.
+
+`chunk` traces the deployed step of `SkillPolicy` (`skills.act.policy.make_infer_fn`) batched:
+resize -> frozen backbone -> float16 features (as the trainer's feature cache stored them) ->
+ACT with latent 0 -> denormalised actions and sigmoid end probabilities, with the state and action
+normalisation inside, so deploy runs no feature or normalisation code. The one step done outside
+is `runtime.policy.camera_input` (uint8 / 255, the cameras' declared mean 0 and std 1: the
+backbone's own mean/std are applied inside, where training applied them). Policy, backbone and
+normalisation arrays are the `params` argument (safetensors), not constants, so the StableHLO
+stays small.
+
+The golden pairs are recorded frames run through the training-time `SkillPolicy`, so every load
+re-checks parity with the trained model, not only with the exporter's own trace.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+import subprocess
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import traverse_util
+from jax import export
+
+from runtime.artifact import ArtifactFields, config_hash, write_artifact
+from runtime.manifest import CameraSpec, ChunkSpec, Manifest
+from runtime.skill import (
+    ACTIONS,
+    CHUNK_FN,
+    END_PROB,
+    IMAGE_PREFIX,
+    PROPRIO,
+    TEXT_EMB,
+    TEXT_FN,
+    TOKENS,
+)
+from runtime.tokenizer import VOCAB_FILE
+from skills.act.model import PolicyInputs
+from skills.act.policy import SkillPolicy
+from skills.encoders.tokenizer import DEFAULT_BPE_PATH
+
+PLATFORMS = ("cpu", "cuda")
+# bf16 policies round every matmul to 8 mantissa bits: the loader's golden check then allows
+# bf16-sized errors (float32 policies keep the 1e-5 parity bar).
+TOLERANCE = {"float32": 1e-5, "bfloat16": 2e-2}
+
+
+def flatten(tree: Mapping[str, Any], prefix: str) -> dict[str, np.ndarray]:
+    """Nested params -> {"prefix/a/b": array}: safetensors stores flat names."""
+    flat = traverse_util.flatten_dict(dict(tree), sep="/")
+    return {f"{prefix}/{k}": np.asarray(v) for k, v in flat.items()}
+
+
+def unflatten(flat: Mapping[str, Any], prefix: str) -> dict[str, Any]:
+    """Inverse of `flatten` for the entries under `prefix`."""
+    cut = len(prefix) + 1
+    inner = {k[cut:]: v for k, v in flat.items() if k.startswith(prefix + "/")}
+    return traverse_util.unflatten_dict(inner, sep="/")
+
+
+def _image_params(policy: SkillPolicy) -> dict[str, Any]:
+    """The backbone params the image encoder reads (CLIP: the visual tower, not the text one)."""
+    p = policy.backbone.params
+    return {"visual": p["visual"]} if policy.backbone.cfg.backbone == "clip" else dict(p)
+
+
+def chunk_weights(policy: SkillPolicy) -> dict[str, np.ndarray]:
+    stats = policy.norm_stats
+    norm = {
+        "norm/state_mean": stats["state"].mean,
+        "norm/state_std": stats["state"].std,
+        "norm/action_mean": stats["action"].mean,
+        "norm/action_std": stats["action"].std,
+    }
+    return {**flatten(policy.params, "policy"), **flatten(_image_params(policy), "image"), **norm}
+
+
+def make_chunk_fn(policy: SkillPolicy):
+    """`f(params, inputs) -> {actions (B, k, A), end_prob (B, k)}` of the skill ABI."""
+    encoder, model, cameras = policy.backbone.encoder, policy.model, policy.cfg.cameras
+    size = encoder.cfg.image_size
+    use_text = policy.cfg.cross_attention
+
+    def features(enc_params, images):  # (B, H, W, 3) in [0, 1] -> (B, h, w, C)
+        if images.shape[1:3] != (size, size):  # the resize of `features.preprocess_images`
+            images = jax.image.resize(
+                images, (images.shape[0], size, size, 3), "bilinear", antialias=True
+            )
+        return encoder(enc_params, images)
+
+    def chunk(params, inputs):
+        enc_params = unflatten(params, "image")
+        images = [inputs[IMAGE_PREFIX + c] for c in cameras]
+        batch = images[0].shape[0]
+        if len({im.shape for im in images}) == 1:  # one backbone call, cameras major as in policy
+            feats = features(enc_params, jnp.concatenate(images))
+            feats = feats.reshape((len(cameras), batch, *feats.shape[1:])).swapaxes(0, 1)
+        else:
+            feats = jnp.stack([features(enc_params, im) for im in images], axis=1)
+        state = (inputs[PROPRIO] - params["norm/state_mean"]) / params["norm/state_std"]
+        model_in = PolicyInputs(
+            state=state,
+            features=feats.astype(jnp.float16),  # as stored in the training feature cache
+            text_emb=inputs[TEXT_EMB] if use_text else None,
+        )
+        out, _ = model.apply({"params": unflatten(params, "policy")}, model_in, train=False)
+        actions = out.actions * params["norm/action_std"] + params["norm/action_mean"]
+        return {ACTIONS: actions, END_PROB: jax.nn.sigmoid(out.end_logits)}
+
+    return chunk
+
+
+def make_text_fn(policy: SkillPolicy):
+    """`f(params, {tokens (B, L)}) -> {text_emb (B, D)}`: the CLIP text tower."""
+    text_encoder = policy.backbone.text_encoder
+
+    def text(params, inputs):
+        return {TEXT_EMB: text_encoder(unflatten(params, "text"), inputs[TOKENS])}
+
+    return text
+
+
+def _specs(arrays: Mapping[str, np.ndarray], batch=None) -> dict[str, jax.ShapeDtypeStruct]:
+    """Shape structs; with `batch`, the leading dim of every array becomes that symbol."""
+    lead = (lambda s: (batch, *s[1:])) if batch is not None else (lambda s: s)
+    return {k: jax.ShapeDtypeStruct(lead(v.shape), v.dtype) for k, v in arrays.items()}
+
+
+def export_fn(fn, weights, example_inputs, platforms=PLATFORMS) -> export.Exported:
+    """`jax.export` of `fn(params, inputs)` with a symbolic batch dimension "B"."""
+    (b,) = export.symbolic_shape("B")
+    return export.export(jax.jit(fn), platforms=platforms)(
+        _specs(weights), _specs(example_inputs, b)
+    )
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Frames:
+    """Recorded frames for the golden pairs: images camera -> (T, H, W, 3) uint8, qpos (T, S)."""
+
+    images: Mapping[str, np.ndarray]
+    qpos: np.ndarray
+    texts: tuple[str, ...]
+
+
+def _text_embeddings(policy: SkillPolicy, texts: Sequence[str]) -> np.ndarray:
+    return policy._texts(list(texts))  # the policy's own rule: first n_texts, last repeated
+
+
+def chunk_golden(policy: SkillPolicy, frames: Frames) -> tuple[dict, dict]:
+    """(inputs, outputs) of `chunk` on every frame; outputs from the training-time policy."""
+    n = frames.qpos.shape[0]
+    emb = _text_embeddings(policy, frames.texts) if policy.cfg.cross_attention else None
+    outs = [
+        policy(
+            {
+                "images": {c: frames.images[c][t] for c in policy.cfg.cameras},
+                "qpos": frames.qpos[t],
+            },
+            list(frames.texts),
+        )
+        for t in range(n)
+    ]
+    inputs = {
+        IMAGE_PREFIX + c: frames.images[c].astype(np.float32) / np.float32(255.0)
+        for c in policy.cfg.cameras
+    }
+    inputs[PROPRIO] = np.asarray(frames.qpos, np.float32)
+    if emb is not None:
+        inputs[TEXT_EMB] = np.repeat(emb[None].astype(np.float32), n, axis=0)
+    outputs = {ACTIONS: np.stack([a for a, _ in outs]), END_PROB: np.stack([e for _, e in outs])}
+    return inputs, outputs
+
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def git_commit(repo: Path = REPO) -> str:
+    """HEAD of the repo the exporter runs from ("unknown" outside a git checkout)."""
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=repo, capture_output=True, text=True, check=True
+        )
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return out.stdout.strip()
+
+
+def skill_config(policy: SkillPolicy) -> dict[str, Any]:
+    """What the manifest's config hash covers: the policy, its data spec, backbone and stats."""
+    return {
+        "act": policy.cfg.to_json(),
+        "spec": policy.spec.to_json(),
+        "encoder": policy.backbone.encoder_json(),
+        "backbone": policy.backbone.info(),
+        "norm_stats": {k: v.to_json() for k, v in policy.norm_stats.items()},
+    }
+
+
+def export_skill(
+    policy: SkillPolicy,
+    out_dir: str | Path,
+    frames: Frames,
+    *,
+    name: str = "skill",
+    platforms: tuple[str, ...] = PLATFORMS,
+    commit: str | None = None,
+) -> Manifest:
+    """Export `policy` into `out_dir`; the golden pairs are `frames` (recorded episode frames,
+    whose resolution becomes the cameras' declared resolution)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    cfg = policy.cfg
+    g_in, g_out = chunk_golden(policy, frames)
+    weights = {CHUNK_FN: chunk_weights(policy)}
+    exported = {CHUNK_FN: export_fn(make_chunk_fn(policy), weights[CHUNK_FN], g_in, platforms)}
+    golden = {CHUNK_FN: (g_in, g_out)}
+    extra: tuple[str, ...] = ()
+    if policy.backbone.text_encoder is not None:
+        weights[TEXT_FN] = flatten({"text": policy.backbone.params["text"]}, "text")
+        words = sorted(set(frames.texts)) or ["object"]
+        tokens = policy.backbone.text_encoder.tokenize(words)
+        t_in = {TOKENS: tokens}
+        t_out = {TEXT_EMB: np.stack([_text_embeddings(policy, [w])[0] for w in words])}
+        exported[TEXT_FN] = export_fn(make_text_fn(policy), weights[TEXT_FN], t_in, platforms)
+        golden[TEXT_FN] = (t_in, t_out)
+        shutil.copyfile(DEFAULT_BPE_PATH, out / VOCAB_FILE)
+        notice = DEFAULT_BPE_PATH.parent / "NOTICE"  # the merges file's MIT licence travels along
+        shutil.copyfile(notice, out / "NOTICE.tokenizer")
+        extra = (VOCAB_FILE, "NOTICE.tokenizer")
+    cameras = tuple(
+        CameraSpec(c, *map(int, frames.images[c].shape[1:3]), mean=(0.0,) * 3, std=(1.0,) * 3)
+        for c in cfg.cameras
+    )
+    tol = TOLERANCE[
+        "bfloat16" if "bfloat16" in (cfg.dtype, policy.backbone.cfg.dtype) else "float32"
+    ]
+    fields = ArtifactFields(
+        kind="skill",
+        name=name,
+        git_commit=commit or git_commit(),
+        config_hash=config_hash(skill_config(policy)),
+        entry=CHUNK_FN,
+        cameras=cameras,
+        chunking=ChunkSpec(
+            chunk_size=cfg.chunk_size,
+            action_steps=cfg.n_action_steps,
+            ensemble_coeff=cfg.temporal_ensemble_coeff,
+            end_threshold=cfg.end_tau,
+            end_consecutive=cfg.end_window,
+        ),
+        golden_atol=tol,
+        golden_rtol=tol,
+        extra_files=extra,
+    )
+    return write_artifact(out, exported, weights, fields, golden)
+
+
+def episode_frames(path: str | Path, cameras: Sequence[str], frames: Sequence[int]) -> Frames:
+    """`Frames` of chosen time steps of a recorded episode file, with its task texts."""
+    from skills.data.episodes import read_episode
+
+    ep = read_episode(path)
+    idx = np.asarray(list(frames))
+    return Frames(
+        images={c: np.asarray(ep.images[c])[idx] for c in cameras},
+        qpos=np.asarray(ep.qpos, np.float32)[idx],
+        texts=tuple(ep.task_texts),
+    )
