@@ -21,7 +21,7 @@ CODE = textwrap.dedent(
     sys.meta_path.insert(0, Blocker())
     import runtime, runtime.artifact, runtime.manifest, runtime.safety, runtime.loop, runtime.clock
     import runtime.robot_io, runtime.drivers.sim, runtime.drivers.stub, runtime.drivers.unitree
-    import runtime.policy
+    import runtime.policy, runtime.skill, runtime.tokenizer
     ours = sorted({{m.split(".")[0] for m in sys.modules}} & {{"envs", "wbc", "skills"}})
     envs = sorted(m for m in sys.modules if m.startswith("envs"))
     assert envs == ["envs", "envs.robot"], envs
