@@ -32,6 +32,7 @@ from jax import export
 
 from runtime.artifact import ArtifactFields, config_hash, write_artifact
 from runtime.manifest import CameraSpec, ChunkSpec, Manifest
+from runtime.policy import camera_input
 from runtime.skill import (
     ACTIONS,
     CHUNK_FN,
@@ -43,6 +44,7 @@ from runtime.skill import (
     TOKENS,
 )
 from runtime.tokenizer import VOCAB_FILE
+from skills.act.config import ACTConfig
 from skills.act.model import PolicyInputs
 from skills.act.policy import SkillPolicy
 from skills.encoders.tokenizer import DEFAULT_BPE_PATH
@@ -151,30 +153,35 @@ class Frames:
     texts: tuple[str, ...]
 
 
-def _text_embeddings(policy: SkillPolicy, texts: Sequence[str]) -> np.ndarray:
-    return policy._texts(list(texts))  # the policy's own rule: first n_texts, last repeated
+def camera_specs(policy: SkillPolicy, frames: Frames) -> tuple[CameraSpec, ...]:
+    """The policy's cameras at the recorded resolution; mean 0, std 1: the artifact takes
+    uint8 / 255 and applies the backbone's own normalisation inside, as training did."""
+    return tuple(
+        CameraSpec(c, *map(int, frames.images[c].shape[1:3]), mean=(0.0,) * 3, std=(1.0,) * 3)
+        for c in policy.cfg.cameras
+    )
 
 
-def chunk_golden(policy: SkillPolicy, frames: Frames) -> tuple[dict, dict]:
-    """(inputs, outputs) of `chunk` on every frame; outputs from the training-time policy."""
+def chunk_golden(
+    policy: SkillPolicy, frames: Frames, cameras: Sequence[CameraSpec]
+) -> tuple[dict, dict]:
+    """(inputs, outputs) of `chunk` on every frame: inputs as deploy builds them
+    (`camera_input`), outputs from the training-time policy."""
     n = frames.qpos.shape[0]
-    emb = _text_embeddings(policy, frames.texts) if policy.cfg.cross_attention else None
     outs = [
         policy(
-            {
-                "images": {c: frames.images[c][t] for c in policy.cfg.cameras},
-                "qpos": frames.qpos[t],
-            },
+            {"images": {c.name: frames.images[c.name][t] for c in cameras}, "qpos": frames.qpos[t]},
             list(frames.texts),
         )
         for t in range(n)
     ]
     inputs = {
-        IMAGE_PREFIX + c: frames.images[c].astype(np.float32) / np.float32(255.0)
-        for c in policy.cfg.cameras
+        IMAGE_PREFIX + c.name: np.concatenate([camera_input(im, c) for im in frames.images[c.name]])
+        for c in cameras
     }
     inputs[PROPRIO] = np.asarray(frames.qpos, np.float32)
-    if emb is not None:
+    if policy.cfg.cross_attention:
+        emb = policy._texts(list(frames.texts))  # the policy's rule: first n_texts, last repeated
         inputs[TEXT_EMB] = np.repeat(emb[None].astype(np.float32), n, axis=0)
     outputs = {ACTIONS: np.stack([a for a, _ in outs]), END_PROB: np.stack([e for _, e in outs])}
     return inputs, outputs
@@ -205,6 +212,17 @@ def skill_config(policy: SkillPolicy) -> dict[str, Any]:
     }
 
 
+def chunk_spec(cfg: ACTConfig) -> ChunkSpec:
+    """The deploy-time chunking and end rule of a policy config (`runtime.skill.ChunkExecutor`)."""
+    return ChunkSpec(
+        chunk_size=cfg.chunk_size,
+        action_steps=cfg.n_action_steps,
+        ensemble_coeff=cfg.temporal_ensemble_coeff,
+        end_threshold=cfg.end_tau,
+        end_consecutive=cfg.end_window,
+    )
+
+
 def export_skill(
     policy: SkillPolicy,
     out_dir: str | Path,
@@ -219,7 +237,8 @@ def export_skill(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     cfg = policy.cfg
-    g_in, g_out = chunk_golden(policy, frames)
+    cameras = camera_specs(policy, frames)
+    g_in, g_out = chunk_golden(policy, frames, cameras)
     weights = {CHUNK_FN: chunk_weights(policy)}
     exported = {CHUNK_FN: export_fn(make_chunk_fn(policy), weights[CHUNK_FN], g_in, platforms)}
     golden = {CHUNK_FN: (g_in, g_out)}
@@ -229,17 +248,13 @@ def export_skill(
         words = sorted(set(frames.texts)) or ["object"]
         tokens = policy.backbone.text_encoder.tokenize(words)
         t_in = {TOKENS: tokens}
-        t_out = {TEXT_EMB: np.stack([_text_embeddings(policy, [w])[0] for w in words])}
+        t_out = {TEXT_EMB: policy.backbone.text_embeddings(words)}
         exported[TEXT_FN] = export_fn(make_text_fn(policy), weights[TEXT_FN], t_in, platforms)
         golden[TEXT_FN] = (t_in, t_out)
         shutil.copyfile(DEFAULT_BPE_PATH, out / VOCAB_FILE)
         notice = DEFAULT_BPE_PATH.parent / "NOTICE"  # the merges file's MIT licence travels along
         shutil.copyfile(notice, out / "NOTICE.tokenizer")
         extra = (VOCAB_FILE, "NOTICE.tokenizer")
-    cameras = tuple(
-        CameraSpec(c, *map(int, frames.images[c].shape[1:3]), mean=(0.0,) * 3, std=(1.0,) * 3)
-        for c in cfg.cameras
-    )
     tol = TOLERANCE[
         "bfloat16" if "bfloat16" in (cfg.dtype, policy.backbone.cfg.dtype) else "float32"
     ]
@@ -250,13 +265,7 @@ def export_skill(
         config_hash=config_hash(skill_config(policy)),
         entry=CHUNK_FN,
         cameras=cameras,
-        chunking=ChunkSpec(
-            chunk_size=cfg.chunk_size,
-            action_steps=cfg.n_action_steps,
-            ensemble_coeff=cfg.temporal_ensemble_coeff,
-            end_threshold=cfg.end_tau,
-            end_consecutive=cfg.end_window,
-        ),
+        chunking=chunk_spec(cfg),
         golden_atol=tol,
         golden_rtol=tol,
         extra_files=extra,
