@@ -48,12 +48,12 @@ def make_policy(episodes, act_cfg: ACTConfig, seed: int = 0) -> SkillPolicy:
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory):
     root = tmp_path_factory.mktemp("skill_export")
-    paths = write_synthetic_dataset(root / "data", n_episodes=2, length=24)
+    paths = write_synthetic_dataset(root / "data", n_episodes=2, length=16)
     episodes = [read_episode(p) for p in paths]
     policy = make_policy(episodes, ACTConfig.smoke(temporal_ensemble_coeff=0.01, n_action_steps=1))
-    frames = sx.episode_frames(paths[0], policy.cfg.cameras, [0, 7, 23])
+    frames = sx.episode_frames(paths[0], policy.cfg.cameras, [0, 7, 15])
     manifest = sx.export_skill(policy, root / "art", frames, name="reach")
-    return policy, episodes, root / "art", manifest
+    return policy, episodes, runtime.load(root / "art"), manifest  # one load: one compile
 
 
 def _obs(ep, t):
@@ -61,8 +61,8 @@ def _obs(ep, t):
 
 
 def test_loaded_artifact_matches_skill_policy_on_every_frame(exported):
-    policy, episodes, art_dir, _ = exported
-    skill = ArtifactSkill(runtime.load(art_dir), ["blue box"])
+    policy, episodes, art, _ = exported
+    skill = ArtifactSkill(art, ["blue box"])
     ep = episodes[1]  # not the episode of the golden frames
     for t in range(ep.length):
         want_a, want_e = policy({"images": _obs(ep, t), "qpos": ep.qpos[t]}, ["blue box"])
@@ -72,8 +72,7 @@ def test_loaded_artifact_matches_skill_policy_on_every_frame(exported):
 
 
 def test_symbolic_batch_equals_per_frame(exported):
-    policy, episodes, art_dir, _ = exported
-    art = runtime.load(art_dir)
+    policy, episodes, art, _ = exported
     ep = episodes[1]
     t = np.arange(0, ep.length, 5)
     emb = policy.backbone.text_embeddings(["red ball"])[None]
@@ -93,8 +92,8 @@ def test_symbolic_batch_equals_per_frame(exported):
 
 def test_deploy_runner_matches_skill_runner(exported):
     """Ensembling and the end rule at deploy give the training-side runner's actions and stops."""
-    policy, episodes, art_dir, _ = exported
-    ours = ArtifactSkill(runtime.load(art_dir), "red ball")
+    policy, episodes, art, _ = exported
+    ours = ArtifactSkill(art, "red ball")
     theirs = SkillRunner(policy, "red ball")
     ep = episodes[0]
     for t in range(ep.length):
@@ -105,8 +104,8 @@ def test_deploy_runner_matches_skill_runner(exported):
 
 
 def test_text_tower_at_deploy_matches_the_backbone(exported):
-    policy, _, art_dir, _ = exported
-    skill = ArtifactSkill(runtime.load(art_dir))
+    policy, _, art, _ = exported
+    skill = ArtifactSkill(art)
     words = ["soda can", "trash bin", "red ball", "the blue box on the shelf", "Plüschtier"]
     np.testing.assert_allclose(
         skill.text_embeddings(words), policy.backbone.text_embeddings(words), atol=1e-5, rtol=1e-5
@@ -114,9 +113,9 @@ def test_text_tower_at_deploy_matches_the_backbone(exported):
 
 
 def test_manifest_describes_the_skill(exported):
-    policy, episodes, art_dir, m = exported
+    policy, episodes, art, m = exported
     cfg = policy.cfg
-    assert m == runtime.load(art_dir).manifest
+    assert m == art.manifest
     assert (m.kind, m.name, m.entry) == ("skill", "reach", "chunk")
     assert m.build.platforms == ("cpu", "cuda") and len(m.build.git_commit) == 40
     h, w = episodes[0].images["head"].shape[1:3]
@@ -140,7 +139,7 @@ def test_manifest_describes_the_skill(exported):
     params = {t.name for t in m.functions["chunk"].params}
     assert "norm/state_mean" in params and any(p.startswith("image/visual/") for p in params)
     assert not any(p.startswith("image/text/") for p in params)  # the text tower is its own fn
-    gold = np.load(art_dir / "chunk.golden.npz")
+    gold = np.load(art.directory / "chunk.golden.npz")
     assert gold["in/proprio"].shape[0] == 3 and m.build.config_hash == runtime.artifact.config_hash(
         sx.skill_config(policy)
     )
@@ -148,10 +147,10 @@ def test_manifest_describes_the_skill(exported):
 
 def test_golden_pairs_are_the_training_time_policy(exported):
     """What every load re-checks is `SkillPolicy` on recorded frames, not the exporter's trace."""
-    policy, episodes, art_dir, _ = exported
-    gold = np.load(art_dir / "chunk.golden.npz")
+    policy, episodes, art, _ = exported
+    gold = np.load(art.directory / "chunk.golden.npz")
     ep = episodes[0]
-    for row, t in enumerate([0, 7, 23]):
+    for row, t in enumerate([0, 7, 15]):
         np.testing.assert_array_equal(
             gold["in/image/head"][row], ep.images["head"][t] / np.float32(255)
         )
