@@ -50,8 +50,9 @@ from skills.act.policy import SkillPolicy
 from skills.encoders.tokenizer import DEFAULT_BPE_PATH
 
 PLATFORMS = ("cpu", "cuda")
-# bf16 policies round every matmul to 8 mantissa bits: the loader's golden check then allows
-# bf16-sized errors (float32 policies keep the 1e-5 parity bar).
+# The loader re-checks the golden pairs on the platform it loads for, which may not be the one
+# they were recorded on: bf16 policies round every matmul to 8 mantissa bits, so a re-check on
+# another backend allows bf16-sized errors; float32 policies keep the 1e-5 parity bar.
 TOLERANCE = {"float32": 1e-5, "bfloat16": 2e-2}
 
 
