@@ -8,11 +8,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import regex
 
 from runtime.tokenizer import ClipTokenizer, pre_tokenize
-from skills.encoders.tokenizer import _PATTERN, DEFAULT_BPE_PATH, default_tokenizer
+from skills.encoders.tokenizer import DEFAULT_BPE_PATH, default_tokenizer
 
 ROOT = Path(__file__).resolve().parents[2]
+
+# CLIP's own pre-tokenizer (OpenAI `simple_tokenizer.py`), the reference for the deploy scanner.
+_PATTERN = regex.compile(
+    r"""<\|startoftext\|>|<\|endoftext\|>|'s|'t|'re|'ve|'m|'ll|'d|[\p{L}]+|[\p{N}]|[^\s\p{L}\p{N}]+""",
+    regex.IGNORECASE,
+)
 
 
 def _graph_words(path: Path) -> set[str]:
