@@ -3,7 +3,8 @@
 The deploy-step ABI, by input/output name (batch dim first, batch 1 here):
 
 - inputs `state/<field>`: a `RobotState` field (`joint_pos`, `joint_vel`, `joint_tau`,
-  `base_quat`, `base_gyro`, `base_acc`, `gripper_pos`, `foot_contact`), float32, joints in the
+  `base_quat`, `base_gyro`, `base_acc`, `gripper_pos`, `foot_contact`, and the estimator's
+  `base_pos` and `base_lin_vel`, which a driver may lack), float32, joints in the
   artifact's `robot.policy_joints` order (reordered here by name);
 - inputs `command/<key>`: the high-level command's entry `key` (after `gate_command`);
 - inputs `carry/<key>`: recurrent state, fed back from the output of the same name; it starts
@@ -78,7 +79,10 @@ class ArtifactPolicy:
             }
 
     def _state_input(self, rs: RobotState, field: str) -> np.ndarray:
-        value = np.asarray(getattr(rs, field), dtype=np.float32)
+        raw = getattr(rs, field)
+        if raw is None:  # an estimator output this driver does not have
+            raise KeyError(f"the artifact needs state {field!r}, which this driver does not give")
+        value = np.asarray(raw, dtype=np.float32)
         if value.ndim == 1 and value.shape[0] == len(POLICY_JOINTS):
             value = value[self._to_art]
         return np.atleast_1d(value)[None]

@@ -112,6 +112,13 @@ class RobotState:
     foot_contact: np.ndarray  # (4,) bool, FR FL RR RL
     stamp: float  # s, clock time when the driver got this state
     tick: int  # the robot's own counter; repeats when no new state arrived
+    # State-estimator outputs, world frame; None where the driver has no estimator. The WBC
+    # needs both (its command frame sits a fixed height above the ground, so the EE observation
+    # needs the trunk height; its root velocity is the world linear velocity), and no Unitree
+    # SDK packet carries them: the sim driver reports ground truth, the stub driver takes them
+    # from an estimator it is given (in tests the fake robot process stands in for one).
+    base_pos: np.ndarray | None = None  # (3,) m, trunk position; z is the height above the ground
+    base_lin_vel: np.ndarray | None = None  # (3,) m/s, trunk linear velocity
 
 
 @dataclasses.dataclass(frozen=True)

@@ -41,6 +41,8 @@ class _Ids:
     acc: slice
     feet: frozenset[int]
     foot_order: tuple[int, ...]
+    root_qpos: int  # free joint: position, then quaternion
+    root_qvel: int  # free joint: world linear velocity, then body angular velocity
 
     @classmethod
     def from_model(cls, model: mujoco.MjModel) -> _Ids:
@@ -61,6 +63,8 @@ class _Ids:
             acc=sensor("accelerometer"),
             feet=frozenset(int(g) for g in idx.feet_geom),
             foot_order=tuple(int(g) for g in idx.feet_geom),
+            root_qpos=int(idx.root_qpos),
+            root_qvel=int(idx.root_qvel),
         )
 
 
@@ -97,6 +101,8 @@ def read_state(data: mujoco.MjData, ids: _Ids, stamp: float, tick: int) -> Robot
         foot_contact=foot_contacts(data, ids),
         stamp=stamp,
         tick=tick,
+        base_pos=data.qpos[ids.root_qpos : ids.root_qpos + 3].copy(),
+        base_lin_vel=data.qvel[ids.root_qvel : ids.root_qvel + 3].copy(),
     )
 
 
@@ -142,6 +148,10 @@ class MujocoDriver:
     def step(self) -> None:
         for _ in range(self.n_substeps):
             mujoco.mj_step(self.model, self.data)
+        # mj_step evaluates sensors and contacts before it integrates, so after it they describe
+        # the state one timestep ago; one forward pass makes every RobotState field (IMU, foot
+        # contact, joints) the same instant, as a policy that reads qpos/qvel directly sees it.
+        mujoco.mj_forward(self.model, self.data)
         self._tick += 1
         self._stamp = self.clock.now()
 

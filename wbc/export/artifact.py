@@ -1,0 +1,138 @@
+"""The WBC exporter: a `train_wbc` run folder -> a `runtime` artifact of its whole deploy step.
+
+Two functions are exported with `jax.export` (StableHLO, for every platform asked, batch dim
+symbolic): `step`, the deploy step of `wbc.export.step`, and `init`, its carry at takeover. The
+weights (actor, actor normaliser statistics, gains) are the `params` argument, stored as
+safetensors by `runtime.write_artifact`, which also writes the manifest (build, signatures,
+robot section) and the golden pairs. The golden pairs are steps of the in-process controller
+recorded in the C MuJoCo sim (`wbc.export.recording`), so every `runtime.load` re-checks the
+blob against the training-time policy path, not against itself.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import export
+
+from envs import robot
+from runtime import ArtifactFields, Manifest, write_artifact
+from runtime.artifact import config_hash
+from runtime.robot_io import robot_spec
+from wbc.controller import WholeBodyPolicyController
+from wbc.export.recording import record
+from wbc.export.step import ExportedStep, Gains, flat_params, input_shapes
+from wbc.policy import load_wbc
+from wbc.task.config import TaskConfig
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+
+
+@dataclasses.dataclass(frozen=True)
+class ExportConfig:
+    """What to export.
+
+    Attributes:
+      arm_residual_gain: the deploy-time scale of the policy's arm residual
+        (`WholeBodyPolicyController`); 1 exports the policy as trained.
+      platforms: `jax.export` lowering platforms.
+      golden_steps: recorded sim steps stored as golden pairs (re-run by every load).
+      seed: seed of the recorded command schedule.
+    """
+
+    arm_residual_gain: float = 1.0
+    platforms: tuple[str, ...] = ("cpu", "cuda")
+    golden_steps: int = 32
+    seed: int = 0
+
+    def __post_init__(self):
+        if not self.platforms:
+            raise ValueError("ExportConfig.platforms must name at least one platform")
+        if self.golden_steps < 1:
+            raise ValueError(f"ExportConfig.golden_steps={self.golden_steps} must be >= 1")
+
+
+def git_commit(root: Path = REPO_ROOT) -> str:
+    """HEAD of the repo the exporter runs from, "+dirty" when the tree has changes."""
+    try:
+        head = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=root, capture_output=True, text=True, check=True,
+        ).stdout.strip()  # fmt: skip
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return head + ("+dirty" if dirty else "")
+
+
+def exported_functions(
+    es: ExportedStep, params: dict[str, np.ndarray], platforms: tuple[str, ...]
+) -> dict[str, export.Exported]:
+    """`step` (batch dim "B") and `init` exported for `platforms`."""
+    (batch,) = export.symbolic_shape("B")
+    specs = lambda d: {k: jax.ShapeDtypeStruct(v.shape, v.dtype) for k, v in d.items()}  # noqa: E731
+    inputs = {
+        k: jax.ShapeDtypeStruct((batch, *s), jnp.float32) for k, s in input_shapes(es.cfg).items()
+    }
+    return {
+        "step": export.export(jax.jit(es.step_fn()), platforms=platforms)(specs(params), inputs),
+        "init": export.export(jax.jit(es.init_fn()), platforms=platforms)({}, {}),
+    }
+
+
+def action_scale(task: TaskConfig) -> tuple[float, ...]:
+    """Per joint, target change per unit action: the arm's is the residual scale on top of the
+    IK prior when the policy has one (`wbc.task.actions.joint_targets`)."""
+    arm = robot.ARM_ACTION_SCALE
+    if task.arm_prior == "ik":
+        arm = (task.arm_residual_scale,) * len(robot.ARM_JOINTS)
+    return tuple(float(x) for x in robot.LEG_ACTION_SCALE + tuple(arm))
+
+
+def export_wbc(run_dir: str | Path, out_dir: str | Path, cfg: ExportConfig | None = None) -> Manifest:
+    """Export the policy of `run_dir` (a `train_wbc` run or `checkpoints/wbc`) into `out_dir`.
+
+    Returns:
+      The manifest written (`runtime.load(out_dir)` validates it and re-runs the golden pairs).
+    """
+    cfg = cfg or ExportConfig()
+    run_dir = Path(run_dir)
+    loaded = load_wbc(run_dir)
+    controller = WholeBodyPolicyController(run_dir, arm_residual_gain=cfg.arm_residual_gain)
+    es = ExportedStep(controller.cfg, loaded.nets, loaded.normalizer)
+    gains = Gains.from_model(es.mj_model)
+    params = flat_params(loaded.params, loaded.normalizer, gains)
+    exported = exported_functions(es, params, cfg.platforms)
+    golden_step = record(controller, cfg.golden_steps, cfg.seed)
+    init_out = {k: np.asarray(v) for k, v in es.init_fn()({}, {}).items()}
+    run_config = json.loads((run_dir / "config.json").read_text())
+    fields = ArtifactFields(
+        kind="wbc",
+        name=f"wbc/{run_dir.resolve().name}@{loaded.step}",
+        git_commit=git_commit(),
+        config_hash=config_hash(
+            {"run": run_config, "step": loaded.step, "export": dataclasses.asdict(cfg)}
+        ),
+        entry="step",
+        robot=robot_spec(
+            tuple(float(x) for x in gains.kp),
+            tuple(float(x) for x in gains.kd),
+            es.cfg.ctrl_dt,
+            action_scale=action_scale(es.cfg),
+        ),
+    )
+    return write_artifact(
+        out_dir,
+        exported,
+        {"step": params, "init": {}},
+        fields,
+        {"step": (golden_step.inputs, golden_step.outputs), "init": ({}, init_out)},
+    )
