@@ -97,7 +97,9 @@ def action_scale(task: TaskConfig) -> tuple[float, ...]:
     return tuple(float(x) for x in robot.LEG_ACTION_SCALE + tuple(arm))
 
 
-def export_wbc(run_dir: str | Path, out_dir: str | Path, cfg: ExportConfig | None = None) -> Manifest:
+def export_wbc(
+    run_dir: str | Path, out_dir: str | Path, cfg: ExportConfig | None = None
+) -> Manifest:
     """Export the policy of `run_dir` (a `train_wbc` run or `checkpoints/wbc`) into `out_dir`.
 
     Returns:

@@ -53,7 +53,9 @@ class Recording:
 
 def state_inputs(rs: RobotState) -> Arrays:
     """One sample's `state/...` inputs from a runtime `RobotState` (as `runtime.policy` does)."""
-    return {f"state/{k}": np.atleast_1d(np.asarray(getattr(rs, k), np.float32)) for k in STATE_INPUTS}
+    return {
+        f"state/{k}": np.atleast_1d(np.asarray(getattr(rs, k), np.float32)) for k in STATE_INPUTS
+    }
 
 
 def command_inputs(cmd: Command) -> Arrays:

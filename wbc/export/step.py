@@ -118,7 +118,8 @@ def flat_params(params: Mapping, normalizer: ObsNormalizer, gains: Gains) -> dic
     actor = traverse_util.flatten_dict(jax.device_get(params["actor"]), sep="/")
     stats = normalizer.actor
     flat = {ACTOR_PREFIX + k: v for k, v in actor.items()}
-    flat |= {NORM_PREFIX + k: getattr(stats, k) for k in ("count", "mean", "m2")}
+    # 1-d everywhere: safetensors reads a 0-d array back as shape (1,).
+    flat |= {NORM_PREFIX + k: np.atleast_1d(getattr(stats, k)) for k in ("count", "mean", "m2")}
     flat |= {
         GAIN_PREFIX + "kp": gains.kp,
         GAIN_PREFIX + "kd": gains.kd,
@@ -186,7 +187,11 @@ class ExportedStep:
             {k[len(ACTOR_PREFIX) :]: v for k, v in params.items() if k.startswith(ACTOR_PREFIX)},
             sep="/",
         )
-        stats = RunningStats(**{k: params[NORM_PREFIX + k] for k in ("count", "mean", "m2")})
+        stats = RunningStats(
+            count=params[NORM_PREFIX + "count"][0],
+            mean=params[NORM_PREFIX + "mean"],
+            m2=params[NORM_PREFIX + "m2"],
+        )
         policy = make_policy({"actor": actor}, self.normalizer.replace(actor=stats), self.nets)
         nq, nv = model.nq, model.nv
         robot_state = robot_qpos_qvel(spec.idx, nq, nv, x)
