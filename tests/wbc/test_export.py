@@ -1,0 +1,107 @@
+"""The exported WBC: export -> load -> call parity with the in-process policy path, the shipped
+artifact, and the artifact standing the robot through the runtime's loop and safety."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import runtime
+from runtime.drivers.sim import MujocoDriver, SimConfig
+from runtime.policy import ArtifactPolicy
+from runtime.robot_io import POLICY_JOINTS, JointCommand
+from wbc.controller import DEFAULT_WBC_CHECKPOINT, WholeBodyPolicyController
+from wbc.export import ExportConfig, export_wbc, max_errors, record
+from wbc.export.recording import command_schedule
+from wbc.export.sim2sim import hold_target
+from wbc.export.step import Gains
+from wbc.task import commands
+from wbc.task.kinematics import training_model
+
+SHIPPED = DEFAULT_WBC_CHECKPOINT / "artifact"
+TOL = 1e-5
+
+
+@pytest.fixture(scope="module")
+def controller():
+    return WholeBodyPolicyController(DEFAULT_WBC_CHECKPOINT)
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory, controller):
+    out = tmp_path_factory.mktemp("wbc") / "artifact"
+    export_wbc(DEFAULT_WBC_CHECKPOINT, out, ExportConfig(platforms=("cpu",), golden_steps=4))
+    return runtime.load(out, platform="cpu")
+
+
+@pytest.fixture(scope="module")
+def recording(controller):
+    return record(controller, 300, seed=1)
+
+
+def test_batched_parity_on_recorded_sim_steps(exported, recording):
+    errs = max_errors(exported, recording)
+    assert set(errs) >= {"joint_target", "kp", "kd", "gripper_target", "carry/history"}
+    assert max(errs.values()) <= TOL, errs
+
+
+def test_recording_covers_more_than_standing(recording):
+    """The parity inputs must exercise the policy, not one repeated state."""
+    q = recording.inputs["state/joint_pos"]
+    assert np.ptp(q, axis=0).max() > 0.2
+    assert np.ptp(recording.inputs["state/base_lin_vel"][:, 0]) > 0.1
+    assert len({tuple(p) for p in recording.inputs["command/ee_pos"]}) >= 3
+
+
+def test_artifact_policy_closed_loop_matches_controller(exported, controller):
+    """B = 1 through `ArtifactPolicy` (init, carry fed back, joints by name) in the same loop
+    as the controller: the same targets each tick, so the same trajectory."""
+    driver = MujocoDriver(cfg=SimConfig(control_dt=controller.cfg.ctrl_dt))
+    controller.reset(driver.model, driver.data)
+    policy = ArtifactPolicy(exported)
+    gains = Gains.from_model(training_model(controller.cfg))
+    zeros = np.zeros(len(POLICY_JOINTS))
+    worst = 0.0
+    for cmd in command_schedule(controller, 120, seed=2, hold=40):
+        rs = driver.observe()
+        out = policy(rs, {"twist": cmd.base_twist, "ee_pos": cmd.ee_pos,
+                          "ee_quat": cmd.ee_quat, "gripper": np.reshape(cmd.gripper, 1)})  # fmt: skip
+        ctrl = controller(driver.data, cmd)
+        idx = controller._r.idx  # noqa: SLF001 - the scene's actuator ids
+        want = np.concatenate([ctrl[idx.leg_ctrl], ctrl[idx.arm_ctrl]])
+        worst = max(worst, float(np.max(np.abs(out.q - want))))
+        np.testing.assert_allclose(out.kp, gains.kp)
+        np.testing.assert_allclose(out.kd, gains.kd)
+        driver.send(JointCommand(want, zeros, gains.kp, gains.kd, zeros, out.gripper))
+        driver.step()
+    assert worst <= TOL
+
+
+def test_shipped_artifact_loads_and_rechecks_golden(controller):
+    art = runtime.load(SHIPPED, platform="cpu")  # re-hashes files, re-runs the golden pairs
+    m = art.manifest
+    assert m.kind == "wbc" and m.entry == "step" and set(m.functions) == {"step", "init"}
+    assert {"cpu", "cuda"} <= set(m.build.platforms)
+    batch = {t.shape[0] for t in m.functions["step"].inputs}
+    assert batch == {"B"}
+    gains = Gains.from_model(training_model(controller.cfg))
+    np.testing.assert_allclose(m.robot.kp, gains.kp)
+    np.testing.assert_allclose(m.robot.kd, gains.kd)
+    assert m.robot.control_dt == controller.cfg.ctrl_dt
+    golden = np.load(SHIPPED / m.functions["step"].golden)
+    assert golden["in/state/joint_pos"].shape[0] >= 8
+    size = sum(p.stat().st_size for p in Path(SHIPPED).iterdir())
+    assert size < 4 * 2**20  # small enough to ship in the repo
+    assert json.loads((SHIPPED / "manifest.json").read_text())["build"]["git_commit"]
+
+
+def test_shipped_artifact_stands_the_robot_through_the_runtime(controller):
+    """ControlLoop + safety + sim driver (full collisions): stand up, then hold an EE target
+    for a few seconds without falling, within a few cm."""
+    art = runtime.load(SHIPPED, platform="cpu")
+    pos = np.array([0.5, 0.0, 0.2])
+    quat = np.asarray(commands.pointing_quat(controller.command_cfg, pos))
+    ep = hold_target(art, controller.command_cfg, pos, quat, seconds=3.0, measure_seconds=1.0)
+    assert not ep.fell, ep.reasons
+    assert ep.ee_err < 0.05, ep
