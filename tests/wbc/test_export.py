@@ -12,7 +12,7 @@ from runtime.drivers.sim import MujocoDriver, SimConfig
 from runtime.policy import ArtifactPolicy
 from runtime.robot_io import POLICY_JOINTS, JointCommand
 from wbc.controller import DEFAULT_WBC_CHECKPOINT, WholeBodyPolicyController
-from wbc.export import ExportConfig, export_wbc, max_errors, record
+from wbc.export import ExportConfig, export_wbc, max_errors, mismatches, record
 from wbc.export.recording import command_schedule
 from wbc.export.sim2sim import hold_target
 from wbc.export.step import Gains
@@ -41,9 +41,12 @@ def recording(controller):
 
 
 def test_batched_parity_on_recorded_sim_steps(exported, recording):
-    errs = max_errors(exported, recording)
-    assert set(errs) >= {"joint_target", "kp", "kd", "gripper_target", "carry/history"}
-    assert max(errs.values()) <= TOL, errs
+    """One batched call over 300 recorded steps: every output within 1e-5 (abs + rel, the
+    loader's golden rule), and within 1e-4 absolute everywhere."""
+    bad = mismatches(exported, recording, atol=TOL, rtol=TOL)
+    assert set(bad) >= {"joint_target", "kp", "kd", "gripper_target", "carry/history"}
+    assert sum(bad.values()) == 0, bad
+    assert max(max_errors(exported, recording).values()) < 10 * TOL
 
 
 def test_recording_covers_more_than_standing(recording):
@@ -70,12 +73,12 @@ def test_artifact_policy_closed_loop_matches_controller(exported, controller):
         ctrl = controller(driver.data, cmd)
         idx = controller._r.idx  # noqa: SLF001 - the scene's actuator ids
         want = np.concatenate([ctrl[idx.leg_ctrl], ctrl[idx.arm_ctrl]])
-        worst = max(worst, float(np.max(np.abs(out.q - want))))
+        worst = max(worst, float(np.max(np.abs(out.q - want) / (1.0 + np.abs(want)))))
         np.testing.assert_allclose(out.kp, gains.kp)
         np.testing.assert_allclose(out.kd, gains.kd)
         driver.send(JointCommand(want, zeros, gains.kp, gains.kd, zeros, out.gripper))
         driver.step()
-    assert worst <= TOL
+    assert worst <= TOL  # abs + rel, as the batched test
 
 
 def test_shipped_artifact_loads_and_rechecks_golden(controller):

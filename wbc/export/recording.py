@@ -126,3 +126,20 @@ def max_errors(
     """Max |call(rec.inputs)[k] - rec.outputs[k]| per output, in one batched call."""
     got = call(rec.inputs)
     return {k: float(np.max(np.abs(np.asarray(got[k]) - v))) for k, v in rec.outputs.items()}
+
+
+def mismatches(
+    call: Callable[[Mapping[str, np.ndarray]], Mapping[str, np.ndarray]],
+    rec: Recording,
+    atol: float = 1e-5,
+    rtol: float = 1e-5,
+) -> dict[str, int]:
+    """Per output, the number of elements outside |got - want| <= atol + rtol |want|, the rule
+    of the loader's golden check: float32 rounding differs between a batched and an unbatched
+    compile, and the arm's damped least-squares solve amplifies it, so joint angles of a few
+    radians need the relative term."""
+    got = call(rec.inputs)
+    return {
+        k: int(np.sum(~np.isclose(np.asarray(got[k]), v, atol=atol, rtol=rtol)))
+        for k, v in rec.outputs.items()
+    }
