@@ -28,6 +28,9 @@ import time
 from pathlib import Path
 from typing import Literal
 
+if not __package__:  # `python experiments/bench_runtime.py`: the repo root, for `experiments.*`
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
 import numpy as np
 
 from experiments.cli import DEFAULT_WBC_CHECKPOINT, parse_with_preset
@@ -44,7 +47,7 @@ class Args:
     """Command line of bench_runtime.
 
     Attributes:
-      preset: "cpu" (a few sim2sim targets) or "full" (the whole reach grid).
+      preset: "cpu" (= "default": a few sim2sim targets) or "full" (the whole reach grid).
       artifact: the exported WBC (`experiments/export.py wbc`).
       checkpoint: the run it was exported from (in-process parity, MJX grid numbers).
       out: JSON output file (None: $OUT/bench_runtime.json if $OUT is set, else print only).
@@ -56,7 +59,7 @@ class Args:
       core: the CPU core to pin to (-1: no pinning).
     """
 
-    preset: Literal["cpu", "full"] = "cpu"
+    preset: Literal["default", "cpu", "full"] = "default"
     artifact: Path = DEFAULT_WBC_CHECKPOINT / "artifact"
     checkpoint: Path = DEFAULT_WBC_CHECKPOINT
     out: Path | None = None
@@ -68,7 +71,7 @@ class Args:
     core: int = 0
 
 
-PRESETS = {"cpu": lambda: Args(), "full": lambda: Args(targets=())}
+PRESETS = {"default": lambda: Args(), "cpu": lambda: Args(), "full": lambda: Args(targets=())}
 
 
 def pin_one_core(core: int) -> None:
@@ -120,8 +123,10 @@ def bench_parity(art, checkpoint: Path, steps: int) -> dict:
 
     rec = record(WholeBodyPolicyController(checkpoint), steps, seed=0)
     bad = mismatches(art, rec, atol=PARITY_TOL, rtol=PARITY_TOL)
-    return {"steps": len(rec), "max_abs_err": max_errors(art, rec),
-            "elements_outside_atol_rtol_1e-5": bad, "pass": sum(bad.values()) == 0}  # fmt: skip
+    errs = max_errors(art, rec)
+    ok = sum(bad.values()) == 0 and max(errs.values()) <= PARITY_TOL
+    return {"steps": len(rec), "max_abs_err": errs, "elements_outside_atol_rtol_1e-5": bad,
+            "pass": ok}  # fmt: skip
 
 
 def bench_sim2sim(art, checkpoint: Path, args: Args) -> dict:

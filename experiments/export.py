@@ -15,6 +15,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated
 
+if not __package__:  # `python experiments/export.py`: the repo root, for `experiments.*`
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
 import tyro
 
 from experiments.cli import Flat, parse
@@ -56,8 +59,12 @@ COMMANDS: dict[str, Callable[[list[str]], int]] = {"wbc": export_wbc_main}
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    usage = f"usage: export.py {{{','.join(COMMANDS)}}} RUN --out DIR ... (KIND --help: its flags)"
+    if argv[:1] in (["-h"], ["--help"]):
+        print(usage + "\n" + (__doc__ or ""))
+        return 0
     if not argv or argv[0] not in COMMANDS:
-        print(f"usage: export.py {{{','.join(COMMANDS)}}} RUN --out DIR ...", file=sys.stderr)
+        print(usage, file=sys.stderr)
         return 2
     return COMMANDS[argv[0]](argv[1:])
 

@@ -41,12 +41,13 @@ def recording(controller):
 
 
 def test_batched_parity_on_recorded_sim_steps(exported, recording):
-    """One batched call over 300 recorded steps: every output within 1e-5 (abs + rel, the
-    loader's golden rule), and within 1e-4 absolute everywhere."""
+    """One batched call over 300 recorded steps: every output within 1e-5, absolute, and by the
+    loader's golden rule (abs + rel)."""
     bad = mismatches(exported, recording, atol=TOL, rtol=TOL)
     assert set(bad) >= {"joint_target", "kp", "kd", "gripper_target", "carry/history"}
     assert sum(bad.values()) == 0, bad
-    assert max(max_errors(exported, recording).values()) < 10 * TOL
+    errs = max_errors(exported, recording)
+    assert max(errs.values()) <= TOL, errs
 
 
 def test_recording_covers_more_than_standing(recording):
@@ -73,12 +74,12 @@ def test_artifact_policy_closed_loop_matches_controller(exported, controller):
         ctrl = controller(driver.data, cmd)
         idx = controller._r.idx  # noqa: SLF001 - the scene's actuator ids
         want = np.concatenate([ctrl[idx.leg_ctrl], ctrl[idx.arm_ctrl]])
-        worst = max(worst, float(np.max(np.abs(out.q - want) / (1.0 + np.abs(want)))))
+        worst = max(worst, float(np.max(np.abs(out.q - want))))
         np.testing.assert_allclose(out.kp, gains.kp)
         np.testing.assert_allclose(out.kd, gains.kd)
         driver.send(JointCommand(want, zeros, gains.kp, gains.kd, zeros, out.gripper))
         driver.step()
-    assert worst <= TOL  # abs + rel, as the batched test
+    assert worst <= TOL
 
 
 def test_shipped_artifact_loads_and_rechecks_golden(controller):

@@ -135,9 +135,7 @@ def mismatches(
     rtol: float = 1e-5,
 ) -> dict[str, int]:
     """Per output, the number of elements outside |got - want| <= atol + rtol |want|, the rule
-    of the loader's golden check: float32 rounding differs between a batched and an unbatched
-    compile, and the arm's damped least-squares solve amplifies it, so joint angles of a few
-    radians need the relative term."""
+    of the loader's golden check."""
     got = call(rec.inputs)
     return {
         k: int(np.sum(~np.isclose(np.asarray(got[k]), v, atol=atol, rtol=rtol)))

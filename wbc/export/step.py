@@ -14,7 +14,7 @@ fixed height above the ground, so the EE-in-frame observation needs the trunk he
 contact the policy trained on is geometric, from foot heights) and `base_lin_vel` (world frame,
 the free joint's velocity). `robot_qpos_qvel` rebuilds qpos/qvel from those fields inside the
 exported function, by the model's joint addresses: the root from `base_pos`/`base_quat`
-(normalised: an estimator's quaternion may drift off unit norm), the legs and arm from the
+(normalised when it has drifted off unit norm), the legs and arm from the
 joints, both fingers from `gripper_pos` (the MJCF couples them one to one), the root velocity
 from `base_lin_vel`/`base_gyro` (the free joint's angular velocity is in the trunk frame, as a
 trunk-aligned gyro measures it). Finger velocity is set to zero: no output depends on it.
@@ -144,7 +144,10 @@ def robot_qpos_qvel(
 ) -> deploy.RobotState:
     """The robot-alone model's qpos/qvel from one sample's `state/...` inputs (module docstring)."""
     s = {k: x[f"state/{k}"] for k in STATE_INPUTS}
-    quat = s["base_quat"] / jnp.linalg.norm(s["base_quat"])
+    # Normalise a quaternion that drifted off unit norm; pass a unit one through unchanged:
+    # dividing by a norm of 1 +- 1 ulp moves the arm's ill-conditioned IK solve by ~1e-5.
+    norm = jnp.linalg.norm(s["base_quat"])
+    quat = jnp.where(jnp.abs(norm - 1.0) > 1e-6, s["base_quat"] / norm, s["base_quat"])
     r, v = idx.root_qpos, idx.root_qvel
     qpos = (
         jnp.zeros(nq, jnp.float32)
