@@ -131,7 +131,7 @@ def bench_parity(art, checkpoint: Path, steps: int) -> dict:
 
 def bench_sim2sim(art, checkpoint: Path, args: Args) -> dict:
     from wbc.eval.grid import EvalConfig, reach_targets
-    from wbc.export.sim2sim import hold_target
+    from wbc.export.sim2sim import DEPLOY_SAFETY, hold_target
     from wbc.policy import task_config_from_run
     from wbc.task import commands
 
@@ -157,6 +157,7 @@ def bench_sim2sim(art, checkpoint: Path, args: Args) -> dict:
     med_mjx = float(np.median([r["mjx_err_cm"] for r in rows]))
     falls = sum(r["fell"] for r in rows)
     return {
+        "safety_overrides": DEPLOY_SAFETY,
         "targets": rows,
         "mujoco_median_err_cm": med,
         "mjx_median_err_cm": med_mjx,

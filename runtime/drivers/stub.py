@@ -17,6 +17,7 @@ import select
 import socket
 import threading
 import time
+from collections.abc import Callable
 
 import mujoco
 import numpy as np
@@ -153,6 +154,14 @@ class FakeRobot:
                     out[k] += abs(f6[0])
         return out
 
+    def estimate(self) -> tuple[np.ndarray, np.ndarray]:
+        """(base_pos, base_lin_vel) of the simulated trunk, world frame: the stand-in for the
+        state estimator a real robot runs beside the SDK (no SDK packet carries either)."""
+        with self._lock:
+            s = self.sim.observe()
+        assert s.base_pos is not None and s.base_lin_vel is not None
+        return s.base_pos, s.base_lin_vel
+
     def close(self) -> None:
         self._stop.set()
         self._thread.join(timeout=1.0)
@@ -171,8 +180,18 @@ class StubConfig:
 class UnitreeStubDriver:
     """The runtime side: B1 LowCmd/LowState and Z1 SendCmd/RecvState over loopback UDP."""
 
-    def __init__(self, b1_addr, z1_addr, cfg: StubConfig | None = None, clock: Clock | None = None):
+    def __init__(
+        self,
+        b1_addr,
+        z1_addr,
+        cfg: StubConfig | None = None,
+        clock: Clock | None = None,
+        estimator: Callable[[], tuple[np.ndarray, np.ndarray]] | None = None,
+    ):
+        """`estimator() -> (base_pos, base_lin_vel)` fills the RobotState fields the SDK lacks
+        (e.g. `FakeRobot.estimate`); None leaves them None."""
         self.cfg = cfg or StubConfig()
+        self._estimator = estimator
         self.clock = clock or FakeClock()
         self._b1_addr, self._z1_addr = (
             _check_loopback(tuple(b1_addr)),
@@ -237,12 +256,14 @@ class UnitreeStubDriver:
         legs, arm = self._legs, self._arm
         assert legs is not None and arm is not None  # the handshake guarantees both
         sdk = lambda a, b: np.concatenate([a, b[:6]])[_POLICY_FROM_SDK]  # noqa: E731
+        pos, vel = self._estimator() if self._estimator is not None else (None, None)
         return RobotState(
             joint_pos=sdk(legs.q, arm.q), joint_vel=sdk(legs.dq, arm.dq), joint_tau=sdk(legs.tau, arm.tau),
             gripper_pos=wire.gripper_from_z1(arm.q[6]), base_quat=legs.quat.copy(),
             base_gyro=legs.gyro.copy(), base_acc=legs.acc.copy(),
             foot_contact=legs.foot_force > self.cfg.contact_force,
             stamp=min(self._b1_stamp, self._z1_stamp), tick=legs.tick,
+            base_pos=pos, base_lin_vel=vel,
         )  # fmt: skip
 
     def send(self, cmd: JointCommand) -> None:

@@ -8,9 +8,13 @@ import numpy as np
 import pytest
 
 import runtime
+from runtime.clock import FakeClock
 from runtime.drivers.sim import MujocoDriver, SimConfig
+from runtime.drivers.stub import FakeRobot, StubConfig, UnitreeStubDriver
+from runtime.loop import ControlLoop
 from runtime.policy import ArtifactPolicy
 from runtime.robot_io import POLICY_JOINTS, JointCommand
+from runtime.safety import Mode, Operator, SafetyConfig
 from wbc.controller import DEFAULT_WBC_CHECKPOINT, WholeBodyPolicyController
 from wbc.export import ExportConfig, export_wbc, max_errors, mismatches, record
 from wbc.export.recording import command_schedule
@@ -109,3 +113,31 @@ def test_shipped_artifact_stands_the_robot_through_the_runtime(controller):
     ep = hold_target(art, controller.command_cfg, pos, quat, seconds=3.0, measure_seconds=1.0)
     assert not ep.fell, ep.reasons
     assert ep.ee_err < 0.05, ep
+
+
+def test_shipped_artifact_on_the_hardware_stub(controller):
+    """The same loop on the Unitree UDP stubs: the fake robot's estimator fills base_pos and
+    base_lin_vel, the artifact stands the robot (no damping) for a second of policy."""
+    art = runtime.load(SHIPPED, platform="cpu")
+    fake = FakeRobot()
+    clock = FakeClock()
+    cfg = StubConfig(control_dt=art.manifest.robot.control_dt, reply_timeout=1.0)
+    driver = UnitreeStubDriver(fake.b1_addr, fake.z1_addr, cfg, clock, estimator=fake.estimate)
+    try:
+        s = driver.observe()
+        np.testing.assert_allclose(s.base_pos, fake.sim.observe().base_pos, atol=1e-9)
+        safety = SafetyConfig.for_robot(art.manifest.robot, stand_up_seconds=0.2)
+        pos = np.array([0.5, 0.0, 0.2])
+        cmd = {"twist": np.zeros(3), "ee_pos": pos, "gripper": np.zeros(1),
+               "ee_quat": np.asarray(commands.pointing_quat(controller.command_cfg, pos))}  # fmt: skip
+        loop = ControlLoop(
+            driver, ArtifactPolicy(art), safety, clock,
+            lambda k, now: Operator(stand_up=k == 0, start_policy=k >= 12),
+            lambda: (cmd, clock.now()),
+        )  # fmt: skip
+        log = loop.run(60)
+    finally:
+        driver.close()
+        fake.close()
+    assert not log.reasons and log.modes[-1] == Mode.POLICY
+    assert fake.sim.observe().base_pos[2] > 0.4  # the trunk still stands

@@ -25,6 +25,12 @@ from wbc.task.config import CommandConfig
 
 FALL_HEIGHT = 0.25  # m: a trunk lower than this has fallen, whatever safety did
 
+# Safety overrides this policy deploys with. The runtime's default target step (0.1 rad per
+# tick, 5 rad/s at 50 Hz) lets the shipped policy's arm oscillate above the Z1's rated speed,
+# which the overspeed rule rightly stops; at 0.04 rad per tick (2 rad/s, under the rated
+# 3.14 rad/s) the arm holds its targets. MJX training has neither limit.
+DEPLOY_SAFETY = {"max_target_step": 0.04}
+
 
 @dataclasses.dataclass(frozen=True)
 class Episode:
@@ -33,12 +39,14 @@ class Episode:
     ee_world_z: mean EE height over that window [m].
     fell: the trunk dropped below `FALL_HEIGHT`, tilted past safety's limit, or safety damped.
     reasons: why safety entered DAMPING, if it did.
+    max_speed_ratio: the largest |joint speed| / its rated limit seen under the policy.
     """
 
     ee_err: float
     ee_world_z: float
     fell: bool
     reasons: tuple[str, ...]
+    max_speed_ratio: float
 
 
 def hold_target(
@@ -51,18 +59,23 @@ def hold_target(
     measure_seconds: float = 2.0,
     stand_seconds: float = 0.5,
     gripper: float = 0.0,
+    safety: dict | None = None,
 ) -> Episode:
-    """Stand up, then run the policy on a fixed command (zero twist) for `seconds`."""
+    """Stand up, then run the policy on a fixed command (zero twist) for `seconds`.
+
+    Args:
+      safety: `SafetyConfig` overrides of the artifact's defaults (None: `DEPLOY_SAFETY`).
+    """
     spec = artifact.manifest.robot
     assert spec is not None
-    safety = SafetyConfig.for_robot(spec, stand_up_seconds=stand_seconds)
+    cfg = SafetyConfig.for_robot(spec, **{"stand_up_seconds": stand_seconds, **(DEPLOY_SAFETY if safety is None else safety)})
     driver = MujocoDriver(cfg=SimConfig(control_dt=spec.control_dt))
     clock = driver.clock
     ready = int(np.ceil(stand_seconds / spec.control_dt)) + 1
     cmd = {"twist": np.zeros(3), "ee_pos": np.asarray(ee_pos), "ee_quat": np.asarray(ee_quat),
            "gripper": np.array([gripper])}  # fmt: skip
     loop = ControlLoop(
-        driver, ArtifactPolicy(artifact), safety, clock,
+        driver, ArtifactPolicy(artifact), cfg, clock,
         lambda k, now: Operator(stand_up=k == 0, start_policy=k >= ready),
         lambda: (cmd, clock.now()),
     )  # fmt: skip
@@ -70,10 +83,11 @@ def hold_target(
     idx = robot.RobotIndex.from_model(driver.model)
     window = int(round(measure_seconds / spec.control_dt))
     steps = int(round(seconds / spec.control_dt))
-    errs, zs, fell = [], [], False
+    errs, zs, fell, speed = [], [], False, 0.0
     for t in range(steps):
         loop.run(1)
         d = driver.data
+        speed = max(speed, float(np.max(np.abs(driver.observe().joint_vel) / cfg.dq_max)))
         origin, rot = command_frame(d, idx.trunk_body, command_cfg)
         ee = d.site_xpos[idx.ee_site]
         fell |= bool(d.xpos[idx.trunk_body][2] < FALL_HEIGHT or tilt(d.xquat[idx.trunk_body]) > 1.0)
@@ -87,4 +101,5 @@ def hold_target(
         ee_world_z=float(np.mean(zs)),
         fell=fell,
         reasons=tuple(log.reasons),
+        max_speed_ratio=speed,
     )
