@@ -18,7 +18,7 @@ from runtime.safety import Mode, Operator, SafetyConfig
 from wbc.controller import DEFAULT_WBC_CHECKPOINT, WholeBodyPolicyController
 from wbc.export import ExportConfig, export_wbc, max_errors, mismatches, record
 from wbc.export.recording import command_schedule
-from wbc.export.sim2sim import hold_target
+from wbc.export.sim2sim import DEPLOY_SAFETY, hold_target
 from wbc.export.step import Gains
 from wbc.task import commands
 from wbc.task.kinematics import training_model
@@ -126,7 +126,7 @@ def test_shipped_artifact_on_the_hardware_stub(controller):
     try:
         s = driver.observe()
         np.testing.assert_allclose(s.base_pos, fake.sim.observe().base_pos, atol=1e-9)
-        safety = SafetyConfig.for_robot(art.manifest.robot, stand_up_seconds=0.2)
+        safety = SafetyConfig.for_robot(art.manifest.robot, stand_up_seconds=0.2, **DEPLOY_SAFETY)
         pos = np.array([0.5, 0.0, 0.2])
         cmd = {"twist": np.zeros(3), "ee_pos": pos, "gripper": np.zeros(1),
                "ee_quat": np.asarray(commands.pointing_quat(controller.command_cfg, pos))}  # fmt: skip
