@@ -18,7 +18,7 @@ from runtime.safety import Mode, Operator, SafetyConfig
 from wbc.controller import DEFAULT_WBC_CHECKPOINT, WholeBodyPolicyController
 from wbc.export import ExportConfig, export_wbc, max_errors, mismatches, record
 from wbc.export.recording import command_schedule
-from wbc.export.sim2sim import DEPLOY_SAFETY, hold_target
+from wbc.export.sim2sim import DEPLOY_SAFETY, FALL_HEIGHT, hold_target
 from wbc.export.step import Gains
 from wbc.task import commands
 from wbc.task.kinematics import training_model
@@ -140,4 +140,5 @@ def test_shipped_artifact_on_the_hardware_stub(controller):
         driver.close()
         fake.close()
     assert not log.reasons and log.modes[-1] == Mode.POLICY
-    assert fake.sim.observe().base_pos[2] > 0.4  # the trunk still stands
+    # The policy lowers its trunk for this target (to ~0.31 m, as on the sim driver): standing.
+    assert fake.sim.observe().base_pos[2] > FALL_HEIGHT
