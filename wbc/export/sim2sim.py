@@ -68,7 +68,9 @@ def hold_target(
     """
     spec = artifact.manifest.robot
     assert spec is not None
-    cfg = SafetyConfig.for_robot(spec, **{"stand_up_seconds": stand_seconds, **(DEPLOY_SAFETY if safety is None else safety)})
+    cfg = SafetyConfig.for_robot(
+        spec, **{"stand_up_seconds": stand_seconds, **(DEPLOY_SAFETY if safety is None else safety)}
+    )
     driver = MujocoDriver(cfg=SimConfig(control_dt=spec.control_dt))
     clock = driver.clock
     ready = int(np.ceil(stand_seconds / spec.control_dt)) + 1
