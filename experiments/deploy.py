@@ -1,0 +1,278 @@
+"""Deploy a long-horizon instruction in the sim house: planner -> skills -> WBC -> runtime -> robot.
+
+    python experiments/deploy.py "clean the trash in the hallway" --scene house --artifacts checkpoints
+    python experiments/deploy.py "put the book on the top shelf" --artifacts checkpoints --driver stub
+    python experiments/deploy.py "clean the trash in the hallway" --llm http://127.0.0.1:8000/v1 --model qwen2.5-7b-instruct
+
+The planner (offline by default, or any OpenAI-compatible endpoint as in experiments/plan.py)
+turns the instruction into skill calls grounded in the house's scene graph. Navigation is the
+analytical PD skill; its base twist goes to the WBC, which runs in the runtime's control loop
+(safety FSM, clamps, watchdogs) on the house's C MuJoCo model with full collisions, through the
+sim driver or over loopback UDP to the Unitree stub's fake robot (`--driver stub`). The WBC is
+the exported artifact under `ARTIFACTS/wbc/artifact/` (or `ARTIFACTS/wbc/`) when one exists,
+else (`--wbc auto`) the in-process `wbc.controller.WholeBodyPolicyController` of the training
+checkpoint behind the same loop; outcome.json and the log say which ran. Learned skills run from
+`ARTIFACTS/skills/<skill>/`; a skill without one stops the run with that outcome, naming the
+skill and the path it looked for.
+
+Writes runs/deploy/<UTC timestamp>/: outcome.json (plan, per-call table, replans, detector
+latches, loop timing), detectors.jsonl (the house task's find/pick/carry/place states over
+time), video.mp4 (a camera tracking the robot, a few fps) and deploy.log.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import json
+import logging
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+if not __package__:  # `python experiments/deploy.py`: the repo root, for `experiments.*`
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import tyro
+
+from experiments.cli import REPO_ROOT, parse
+
+log = logging.getLogger("deploy")
+DRIVERS = ("sim", "stub")
+WBC_PATHS = ("auto", "artifact", "in-process")
+
+
+@dataclasses.dataclass(frozen=True)
+class DeployConfig:
+    """Options of one deployment.
+
+    Attributes:
+      instruction: the natural-language task.
+      scene: the world (only "house" has a scene graph and per-step detectors).
+      task: the house task whose detectors are recorded, trash|shelf ("" = "shelf" if the
+        instruction mentions a shelf, else "trash").
+      seed: the house variant's seed (its scene graph is exported for the planner).
+      split: the variant's split.
+      artifacts: folder with `wbc/` and `skills/<skill>/` artifacts.
+      driver: sim (C MuJoCo in-process) or stub (Unitree B1/Z1 over loopback UDP to a fake robot).
+      wbc: auto (the artifact if present, else in-process), artifact (required) or in-process.
+      wbc_checkpoint: the training checkpoint for the in-process WBC.
+      llm: base URL of an OpenAI-compatible API ("" = offline planner).
+      model: model name for --llm.
+      api_key_env: environment variable with the API key for --llm.
+      llm_timeout_s: per-request timeout for --llm.
+      beam_width: nodes expanded per level (0 = the backend's default).
+      nav_timeout_s: time budget of one navigation call [s].
+      startup_s: time allowed to stand up and enter POLICY mode [s].
+      camera: the camera of the video (deploy_track follows the trunk; head_cam, wrist_cam).
+      video_fps: frames per second of the video (0 = no video).
+      detector_hz: rate of the detector log.
+      out_dir: runs go to out_dir/<timestamp>/.
+    """
+
+    instruction: tyro.conf.Positional[str]
+    scene: str = "house"
+    task: str = ""
+    seed: int = 0
+    split: str = "id"
+    artifacts: Path = REPO_ROOT / "checkpoints"
+    driver: str = "sim"
+    wbc: str = "auto"
+    wbc_checkpoint: Path = REPO_ROOT / "checkpoints" / "wbc"
+    llm: str = ""
+    model: str = "gpt-4o-mini"
+    api_key_env: str = "OPENAI_API_KEY"
+    llm_timeout_s: float = 60.0
+    beam_width: int = 0
+    nav_timeout_s: float = 60.0
+    startup_s: float = 5.0
+    camera: str = "deploy_track"
+    video_fps: float = 5.0
+    detector_hz: float = 10.0
+    out_dir: Path = Path("runs/deploy")
+
+    def __post_init__(self):
+        if not self.instruction.strip():
+            raise ValueError("the instruction is empty")
+        if self.scene != "house":
+            raise ValueError(f"--scene must be 'house' (the world with a scene graph), got {self.scene!r}")
+        if self.task not in ("", "trash", "shelf"):
+            raise ValueError(f"--task must be trash|shelf, got {self.task!r}")
+        if self.driver not in DRIVERS:
+            raise ValueError(f"--driver must be one of {DRIVERS}, got {self.driver!r}")
+        if self.wbc not in WBC_PATHS:
+            raise ValueError(f"--wbc must be one of {WBC_PATHS}, got {self.wbc!r}")
+        for f in ("nav_timeout_s", "startup_s", "detector_hz"):
+            if not getattr(self, f) > 0:
+                raise ValueError(f"--{f.replace('_', '-')} must be > 0, got {getattr(self, f)}")
+        if self.video_fps < 0 or self.beam_width < 0:
+            raise ValueError("--video-fps and --beam-width must be >= 0")
+
+    @property
+    def house_task(self) -> str:
+        return self.task or ("shelf" if "shelf" in self.instruction.lower() else "trash")
+
+    @property
+    def world(self):
+        from skills.deploy.world import WorldConfig
+
+        return WorldConfig(
+            task=self.house_task, seed=self.seed, split=self.split, driver=self.driver,
+            wbc=self.wbc, artifacts=self.artifacts, wbc_checkpoint=self.wbc_checkpoint,
+            camera=self.camera, video_fps=self.video_fps, detector_hz=self.detector_hz,
+        )  # fmt: skip
+
+
+def parse_args(argv: Sequence[str] | None = None) -> DeployConfig:
+    return parse(DeployConfig, argv, description=__doc__)
+
+
+def make_planner(cfg: DeployConfig):
+    from experiments.plan import PlanExperimentConfig
+    from experiments.plan import make_planner as plan_planner
+
+    return plan_planner(
+        PlanExperimentConfig(
+            instruction=cfg.instruction, llm=cfg.llm, model=cfg.model,
+            api_key_env=cfg.api_key_env, timeout_s=cfg.llm_timeout_s, beam_width=cfg.beam_width,
+        )
+    )  # fmt: skip
+
+
+def run_dir(cfg: DeployConfig) -> Path:
+    stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%d-%H%M%S-%f")
+    out = Path(cfg.out_dir) / stamp
+    out.mkdir(parents=True, exist_ok=False)
+    return out
+
+
+def _logging(out: Path) -> logging.Handler:
+    handler = logging.FileHandler(out / "deploy.log")
+    handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
+    log.addHandler(handler)
+    log.setLevel(logging.INFO)
+    return handler
+
+
+def outcome_table(rows: Sequence[dict[str, Any]]):
+    """The per-call outcome table (rich)."""
+    from rich.table import Table
+
+    table = Table(title="skill calls")
+    for col in ("#", "skill", "args", "waypoint", "status", "duration [s]", "reason"):
+        table.add_column(col, overflow="fold")
+    for i, r in enumerate(rows):
+        args = ", ".join(f"{k}={v}" for k, v in r["args"].items())
+        table.add_row(str(i), r["skill"], args, str(r["waypoint"]), r["status"],
+                      f"{r['duration_s']:.2f}", r["reason"])  # fmt: skip
+    return table
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from skills.planner.fine import SearchError
+    from skills.planner.llm import LLMError
+    from skills.planner.plan import PlanError
+    from skills.planner.scene_graph import SceneGraphError
+
+    try:
+        cfg = parse_args(argv)
+        return run(cfg)["exit_code"]
+    except (SceneGraphError, PlanError, SearchError, LLMError, FileNotFoundError, ValueError) as e:
+        print(f"deploy.py: {type(e).__name__}: {e}", file=sys.stderr)
+        return 2
+
+
+def run(cfg: DeployConfig) -> dict[str, Any]:
+    """Plan and execute `cfg.instruction`; write and return the outcome (see the docstring)."""
+    from rich.console import Console
+
+    from skills.deploy.world import build_world
+    from skills.deploy.calls import (
+        MissingSkillArtifact,
+        RecordedSkill,
+        RecordingPlanner,
+        UnsupportedSkillArtifact,
+        learned_skill,
+    )
+    from skills.deploy.robot import StartupError
+    from skills.interface import SymbolicState
+    from skills.navigation import NavigationConfig
+    from skills.planner.executor import PlanExecutor
+    from skills.registry import default_registry
+
+    out = run_dir(cfg)
+    handler = _logging(out)
+    console = Console()
+    try:
+        world = build_world(cfg.world, out)
+        log.info("run %s: %r, house task %s, driver %s", out, cfg.instruction, world.task, cfg.driver)
+        log.info("WBC path: %s (%s)", world.wbc_path, world.wbc_source)
+        start = SymbolicState(at_node=world.graph.nearest_waypoint(world.robot.base_pose()))
+        planner = make_planner(cfg)
+        result = planner.plan(cfg.instruction, world.graph, start=start)
+        log.info("plan:\n%s", result.format())
+        records, replans = [], []
+        reg = default_registry()
+        nav = reg.navigation_skill()
+
+        def wrap(skill):
+            return RecordedSkill(
+                skill, records, world.graph.nearest_waypoint, lambda: world.robot.fault
+            )
+
+        skills = {
+            n: wrap(reg.make(n, cfg=NavigationConfig(timeout_s=cfg.nav_timeout_s)))
+            if n == nav else wrap(learned_skill(reg.spec(n), cfg.artifacts))
+            for n in reg.names
+        }  # fmt: skip
+        executor = PlanExecutor(
+            RecordingPlanner(planner, replans, world.robot.time), world.graph, skills, world.robot
+        )
+        success, reason, stopped_by = False, "", None
+        try:
+            startup = world.robot.start(cfg.startup_s, world.hold)
+            log.info("standing, POLICY mode after %.2f s", startup)
+            report = executor.execute(result.plan, start)
+            success, reason = report.success, report.reason
+        except (MissingSkillArtifact, UnsupportedSkillArtifact, StartupError) as e:
+            reason, stopped_by = str(e), type(e).__name__
+        log.info("%s: %s", "success" if success else "stopped", reason or "all calls succeeded")
+        rows = [r.to_dict() for r in records]
+        outcome = {
+            "instruction": cfg.instruction,
+            "scene": cfg.scene,
+            "task": world.task,
+            "seed": cfg.seed,
+            "split": cfg.split,
+            "driver": cfg.driver,
+            "wbc": {"path": world.wbc_path, "source": world.wbc_source},
+            "plan": result.plan.to_dict(),
+            "planning_replans": list(result.replans),
+            "calls": rows,
+            "replans": replans,
+            "success": success,
+            "reason": reason,
+            "stopped_by": stopped_by,
+            "detectors": world.recorder.summary(),
+            "loop": world.robot.loop.log.summary(),
+            "safety_mode": world.robot.mode.name,
+            "sim_seconds": round(world.robot.time(), 3),
+            "video": world.recorder.video_name,
+            "run_dir": str(out),
+            "exit_code": 0 if success else 1,
+        }
+        (out / "outcome.json").write_text(json.dumps(outcome, indent=2, default=str))
+        console.print(outcome_table(rows))
+        console.print(f"[bold]{'success' if success else 'stopped'}[/]: {reason}  "
+                      f"(WBC: {world.wbc_path}; detectors {outcome['detectors']['latched']}; {out})")  # fmt: skip
+        return outcome
+    finally:
+        if "world" in locals():
+            world.close()
+        log.removeHandler(handler)
+        handler.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

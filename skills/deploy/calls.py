@@ -1,0 +1,191 @@
+"""The skill calls of a deployment: learned skills found (or not) in an artifact folder, and the
+per-call record of what every call did.
+
+A learned skill runs from `ARTIFACTS/skills/<name>/`. Where that folder has no artifact, the
+skill is a `MissingSkill` whose run raises `MissingSkillArtifact` naming the skill and the path:
+a deployment must stop there, not retry or replan around a skill that cannot exist, and never
+report a success it did not see. `RecordedSkill` wraps any skill and appends one `CallRecord`
+per run (also for the missing one, before it raises); `RecordingPlanner` wraps the planner so
+every replan the executor asks for is an event in the record.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from skills.interface import RobotInterface, Skill, SkillOutcome, SkillRequest, SkillSpec
+
+MANIFEST = "manifest.json"
+
+
+class MissingSkillArtifact(RuntimeError):
+    """A learned skill has no exported artifact at the path the deployment looked in."""
+
+    def __init__(self, skill: str, path: Path):
+        self.skill, self.path = skill, path
+        super().__init__(f"no artifact for skill {skill!r}: looked for {path / MANIFEST}")
+
+
+class UnsupportedSkillArtifact(RuntimeError):
+    """A skill artifact exists and loads, but this deployment cannot run its functions."""
+
+
+def skill_artifact_dir(artifacts: Path, name: str) -> Path:
+    return Path(artifacts) / "skills" / name
+
+
+class MissingSkill:
+    """The stand-in for a learned skill without an artifact: its run stops the deployment."""
+
+    def __init__(self, spec: SkillSpec, path: Path):
+        self._spec, self.path = spec, path
+
+    @property
+    def spec(self) -> SkillSpec:
+        return self._spec
+
+    def run(self, robot: RobotInterface, request: SkillRequest) -> SkillOutcome:
+        raise MissingSkillArtifact(self._spec.name, self.path)
+
+
+class ArtifactSkill:
+    """A learned skill whose artifact folder exists: validated with `runtime.load` at startup.
+
+    Running one needs the skill-export ABI (images, proprioception and text embedding in, action
+    chunk and end probability out), which no exporter in this tree writes yet; so a run stops with
+    `UnsupportedSkillArtifact` naming the folder instead of guessing the inputs.
+    """
+
+    def __init__(self, spec: SkillSpec, path: Path):
+        import runtime
+
+        self._spec, self.path = spec, path
+        self.artifact = runtime.load(path)  # a bad artifact fails here, naming file and field
+
+    @property
+    def spec(self) -> SkillSpec:
+        return self._spec
+
+    def run(self, robot: RobotInterface, request: SkillRequest) -> SkillOutcome:
+        fns = sorted(self.artifact.functions)
+        raise UnsupportedSkillArtifact(
+            f"skill {self._spec.name!r}: artifact {self.path} (functions {fns}) loads, but "
+            "deploy has no runner for the skill-export ABI yet"
+        )
+
+
+def learned_skill(spec: SkillSpec, artifacts: Path) -> Skill:
+    """The skill `spec.name` from `artifacts/skills/<name>/`, or its `MissingSkill`."""
+    path = skill_artifact_dir(artifacts, spec.name)
+    if (path / MANIFEST).is_file():
+        return ArtifactSkill(spec, path)
+    return MissingSkill(spec, path)
+
+
+@dataclasses.dataclass(frozen=True)
+class CallRecord:
+    """One run of one skill call, as the outcome table shows it.
+
+    Attributes:
+      skill: the skill's name.
+      args: its text arguments.
+      waypoint: the waypoint id of the call's target (None: it had none).
+      status: success | failure | timeout | missing | error.
+      start_s: robot time [s] the call began.
+      duration_s: robot time [s] it ran.
+      reason: the skill's reason, with the safety fault if the loop went to damping meanwhile.
+      metrics: the skill's named scalars.
+    """
+
+    skill: str
+    args: dict[str, str]
+    waypoint: str | None
+    status: str
+    start_s: float
+    duration_s: float
+    reason: str
+    metrics: dict[str, float] = dataclasses.field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+class RecordedSkill:
+    """`skill` with a `CallRecord` appended to `records` per run.
+
+    Args:
+      waypoint_of: target pose -> waypoint id (the executor resolves ids to poses).
+      fault: () -> the robot's safety fault ("" when none), added to the reason.
+    """
+
+    def __init__(
+        self,
+        skill: Skill,
+        records: list[CallRecord],
+        waypoint_of: Callable[[Any], str],
+        fault: Callable[[], str],
+    ):
+        self.skill, self.records, self._waypoint_of, self._fault = skill, records, waypoint_of, fault
+
+    @property
+    def spec(self) -> SkillSpec:
+        return self.skill.spec
+
+    def _record(self, robot, request, t0, status, reason, metrics=None) -> None:
+        fault = self._fault()
+        self.records.append(
+            CallRecord(
+                skill=self.spec.name,
+                args=dict(request.args),
+                waypoint=None if request.target is None else self._waypoint_of(request.target),
+                status=status,
+                start_s=round(t0, 3),
+                duration_s=round(robot.time() - t0, 3),
+                reason=f"{reason}; safety: {fault}" if fault else reason,
+                metrics={k: float(v) for k, v in (metrics or {}).items()},
+            )
+        )
+
+    def run(self, robot: RobotInterface, request: SkillRequest) -> SkillOutcome:
+        t0 = robot.time()
+        try:
+            outcome = self.skill.run(robot, request)
+        except MissingSkillArtifact as e:
+            self._record(robot, request, t0, "missing", str(e))
+            raise
+        except UnsupportedSkillArtifact as e:
+            self._record(robot, request, t0, "error", str(e))
+            raise
+        self._record(robot, request, t0, outcome.status.value, outcome.reason, outcome.metrics)
+        return outcome
+
+
+class RecordingPlanner:
+    """The planner, with every `ground` call (the executor's replans) logged in `events`."""
+
+    def __init__(self, planner, events: list[dict[str, Any]], now: Callable[[], float]):
+        self._planner, self.events, self._now = planner, events, now
+
+    def __getattr__(self, name: str):
+        return getattr(self._planner, name)
+
+    def ground(self, tasks, graph, *, start, exclude=None, task_offset: int = 0):
+        event: dict[str, Any] = {
+            "time_s": round(self._now(), 3),
+            "from": start.at_node,
+            "holding": start.holding,
+            "excluded": {k: sorted(v) for k, v in (exclude or {}).items()},
+        }
+        try:
+            r = self._planner.ground_traced(
+                tasks, graph, start=start, exclude=exclude, task_offset=task_offset
+            )
+        except Exception as e:
+            self.events.append({**event, "error": f"{type(e).__name__}: {e}"})
+            raise
+        calls = [c.to_dict() for c in r.calls]
+        self.events.append({**event, "calls": calls, "grounding_replans": list(r.replans)})
+        return r.calls, r.searches

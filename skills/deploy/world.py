@@ -1,0 +1,249 @@
+"""The deployed house: scene variant, scene graph, C MuJoCo model, driver, WBC and recorder.
+
+`build_world` assembles what `experiments/deploy.py` runs: the house variant (its graph exported
+with `skills.planner.builder.export_scenes`, so the planner sees exactly the built objects), its
+model with full collisions plus a camera that follows the trunk, a runtime driver (the sim
+driver, or the Unitree stub whose fake robot integrates the same model), the WBC as the runtime
+loop's policy, and a `RuntimeRobot` whose observers record the task's per-step detectors and a
+video. The WBC is the exported artifact when the artifact folder has one (`runtime.load` +
+`ArtifactPolicy`); otherwise, if allowed, the training checkpoint in-process (`ControllerPolicy`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from wbc.command import Command
+
+from envs import robot
+from envs.scenes import make_scene
+from envs.scenes.house import STAGES, base_pose, latch
+from runtime.clock import FakeClock
+from runtime.drivers.sim import MujocoDriver, SimConfig
+from runtime.robot_io import robot_spec
+from runtime.safety import SafetyConfig
+from skills.deploy.robot import HOLD, TWIST_KEY, ControllerPolicy, RuntimeRobot, actuator_gains
+
+log = logging.getLogger("deploy")
+TRACK_CAMERA = "deploy_track"
+ARTIFACT_DIRS = ("wbc/artifact", "wbc")  # under the artifact folder, first match wins
+
+
+@dataclasses.dataclass(frozen=True)
+class WorldConfig:
+    """See `experiments/deploy.py`'s `DeployConfig` for each field."""
+
+    task: str = "trash"
+    seed: int = 0
+    split: str = "id"
+    driver: str = "sim"
+    wbc: str = "auto"
+    artifacts: Path = Path("checkpoints")
+    wbc_checkpoint: Path = Path("checkpoints/wbc")
+    camera: str = TRACK_CAMERA
+    video_fps: float = 5.0
+    detector_hz: float = 10.0
+
+
+def house_model(scene, variant) -> mujoco.MjModel:
+    """The house with its HOME key and a camera that follows the trunk's position."""
+    spec = scene.keyed_spec(variant)
+    spec.body(robot.TRUNK_BODY).add_camera(
+        name=TRACK_CAMERA, pos=[-2.2, -1.6, 1.6], mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACK,
+        xyaxes=[0.6, -0.8, 0.0, 0.35, 0.26, 0.9],
+    )  # fmt: skip
+    return spec.compile()
+
+
+def wbc_artifact_dir(artifacts: Path) -> Path | None:
+    for rel in ARTIFACT_DIRS:
+        if (Path(artifacts) / rel / "manifest.json").is_file():
+            return Path(artifacts) / rel
+    return None
+
+
+def wbc_policy(cfg: WorldConfig, model, data) -> tuple[Any, SafetyConfig, Any, str, str]:
+    """(policy, safety config, its command frame config, "artifact" | "in-process", source)."""
+    found = wbc_artifact_dir(cfg.artifacts)
+    if found is None and cfg.wbc == "artifact":
+        looked = [str(Path(cfg.artifacts) / r / "manifest.json") for r in ARTIFACT_DIRS]
+        raise FileNotFoundError(f"--wbc artifact: no WBC artifact, looked for {looked}")
+    if found is not None and cfg.wbc != "in-process":
+        import runtime
+        from runtime.policy import ArtifactPolicy
+
+        from wbc.task.config import CommandConfig
+
+        art = runtime.load(found)
+        safety = SafetyConfig.for_robot(art.manifest.robot, zero_on_stale=(TWIST_KEY,))
+        return ArtifactPolicy(art), safety, CommandConfig(), "artifact", str(found)
+    from wbc.controller import WholeBodyPolicyController
+    from wbc.task.kinematics import training_model
+
+    controller = WholeBodyPolicyController(cfg.wbc_checkpoint)
+    kp, kd = actuator_gains(training_model(controller.cfg))
+    spec = robot_spec(tuple(kp), tuple(kd), controller.cfg.ctrl_dt)
+    safety = SafetyConfig.for_robot(spec, zero_on_stale=(TWIST_KEY,))
+    policy = ControllerPolicy(controller, model, data, kp, kd)
+    return policy, safety, controller.command_cfg, "in-process", str(cfg.wbc_checkpoint)
+
+
+def hand_hold(model: mujoco.MjModel, data: mujoco.MjData, command_cfg) -> Command:
+    """Stand still with the hand where it is now, in the WBC's command frame."""
+    from wbc.controller import command_frame
+
+    idx = robot.RobotIndex.from_model(model)
+    origin, frame_rot = command_frame(data, idx.trunk_body, command_cfg)
+    ee_pos = frame_rot.T @ (data.site_xpos[idx.ee_site] - origin)
+    ee_rot = frame_rot.T @ data.site_xmat[idx.ee_site].reshape(3, 3)
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, ee_rot.reshape(-1))
+    return dataclasses.replace(
+        HOLD, ee_pos=ee_pos.astype(np.float32), ee_quat=quat.astype(np.float32)
+    )
+
+
+class Recorder:
+    """Robot observer: the task's detector states at `detector_hz` and video frames at `fps`."""
+
+    def __init__(self, scene, variant, model, data, render, out: Path, cfg: WorldConfig, dt):
+        self.scene, self.variant, self.model, self.data, self.render = (
+            scene, variant, model, data, render,
+        )  # fmt: skip
+        self.stages = STAGES[variant.task]
+        self.latched = (False,) * len(self.stages)
+        self.first: dict[str, float] = {}
+        self._det_every = max(1, round(1.0 / (cfg.detector_hz * dt)))
+        self._vid_every = max(1, round(1.0 / (cfg.video_fps * dt))) if cfg.video_fps else 0
+        self._camera, self._fps = cfg.camera, cfg.video_fps
+        self._log = open(out / "detectors.jsonl", "w")  # noqa: SIM115 - closed by close()
+        self._video_path, self._writer, self._ticks, self.frames = out / "video.mp4", None, 0, 0
+
+    @property
+    def video_name(self) -> str | None:
+        return self._video_path.name if self.frames else None
+
+    def __call__(self, rob: RuntimeRobot) -> None:
+        if self._ticks % self._det_every == 0:
+            now = self.scene.stage_states(self.model, self.data, self.variant)
+            self.latched = latch(self.latched, now)
+            for s, done in zip(self.stages, self.latched, strict=True):
+                if done and s not in self.first:
+                    self.first[s] = round(rob.time(), 3)
+            x, y, yaw = base_pose(self.model, self.data)
+            line = {"t": round(rob.time(), 3), "now": now,
+                    "latched": dict(zip(self.stages, self.latched, strict=True)),
+                    "base": [round(x, 3), round(y, 3), round(yaw, 3)], "mode": rob.mode.name}  # fmt: skip
+            self._log.write(json.dumps(line) + "\n")
+        if self._vid_every and self._ticks % self._vid_every == 0:
+            self._frame()
+        self._ticks += 1
+
+    def _frame(self) -> None:
+        try:
+            rgb = self.render(self._camera)
+        except Exception as e:  # noqa: BLE001 - no GL: the run goes on without a video
+            log.warning("no video: rendering %s failed (%s)", self._camera, e)
+            self._vid_every = 0
+            return
+        if self._writer is None:
+            import imageio_ffmpeg
+
+            h, w = rgb.shape[:2]
+            self._writer = imageio_ffmpeg.write_frames(
+                str(self._video_path), (w, h), fps=self._fps, macro_block_size=1
+            )
+            self._writer.send(None)
+        self._writer.send(np.ascontiguousarray(rgb))
+        self.frames += 1
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "stages": list(self.stages),
+            "latched": dict(zip(self.stages, self.latched, strict=True)),
+            "first_s": self.first,
+        }
+
+    def close(self) -> None:
+        self._log.close()
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+
+
+@dataclasses.dataclass
+class World:
+    task: str
+    variant: Any
+    graph: Any
+    robot: RuntimeRobot
+    recorder: Recorder
+    wbc_path: str
+    wbc_source: str
+    hold: Any  # () -> Command: stand still, the hand where it is
+    _close: list
+
+    def close(self) -> None:
+        self.recorder.close()
+        for c in self._close:
+            c()
+
+
+def build_world(cfg: WorldConfig, out: Path) -> World:
+    """The house of `cfg` with its robot (see the module docstring); artifacts go to `out`."""
+    from envs.render import ensure_headless_gl
+    from skills.planner.builder import export_scenes, from_layout
+    from skills.planner.scene_graph import SceneGraph
+
+    ensure_headless_gl()
+    scene = make_scene("house", task=cfg.task)
+    variant = scene.sample(cfg.seed, cfg.split)
+    export_scenes([from_layout(scene.scene_graph(variant))], out / "graph.json")
+    graph = SceneGraph.load(out / "graph.json")
+    model = house_model(scene, variant)
+    clock = FakeClock()
+    closers: list = []
+    if cfg.driver == "sim":
+        driver = MujocoDriver(model, SimConfig(), clock=clock)
+        sim = driver
+    else:
+        from runtime.drivers.stub import FakeRobot, StubConfig, UnitreeStubDriver
+
+        fake = FakeRobot(model)
+        sim = fake.sim
+        scene.reset(sim.model, sim.data, variant)
+        driver = UnitreeStubDriver(fake.b1_addr, fake.z1_addr, StubConfig(), clock=clock)
+        closers += [driver.close, fake.close]
+    if cfg.driver == "sim":
+        scene.reset(sim.model, sim.data, variant)
+    policy, safety, command_cfg, path, source = wbc_policy(cfg, sim.model, sim.data)
+    if abs(safety.control_dt - driver_dt(cfg)) > 1e-9:
+        raise ValueError(f"the WBC runs at {safety.control_dt} s, the driver at {driver_dt(cfg)} s")
+    closers.append(sim.close)
+    recorder = Recorder(scene, variant, sim.model, sim.data, sim.render, out, cfg,
+                        safety.control_dt)  # fmt: skip
+
+    def images() -> dict[str, np.ndarray]:
+        return {"head_rgb": sim.render(robot.HEAD_CAMERA), "wrist_rgb": sim.render(robot.WRIST_CAMERA)}
+
+    rob = RuntimeRobot(
+        driver, policy, safety, clock, lambda: base_pose(sim.model, sim.data),
+        observers=[recorder], images=images,
+    )  # fmt: skip
+    def hold() -> Command:
+        return hand_hold(sim.model, sim.data, command_cfg)
+
+    return World(cfg.task, variant, graph, rob, recorder, path, source, hold, closers)
+
+
+def driver_dt(cfg: WorldConfig) -> float:
+    from runtime.drivers.stub import StubConfig
+
+    return SimConfig().control_dt if cfg.driver == "sim" else StubConfig().control_dt
