@@ -58,6 +58,9 @@ class DeployConfig:
       driver: sim (C MuJoCo in-process) or stub (Unitree B1/Z1 over loopback UDP to a fake robot).
       wbc: auto (the artifact if present, else in-process), artifact (required) or in-process.
       wbc_checkpoint: the training checkpoint for the in-process WBC.
+      arm_residual_gain: the in-process WBC's arm residual scale (1: as trained; the demo tools
+        run 0, `wbc.controller.DEMO_ARM_RESIDUAL_GAIN`).
+      start: the waypoint the robot starts at ("" = the house's spawn pose, hallway/start).
       llm: base URL of an OpenAI-compatible API ("" = offline planner).
       model: model name for --llm.
       api_key_env: environment variable with the API key for --llm.
@@ -80,6 +83,8 @@ class DeployConfig:
     driver: str = "sim"
     wbc: str = "auto"
     wbc_checkpoint: Path = REPO_ROOT / "checkpoints" / "wbc"
+    arm_residual_gain: float = 1.0
+    start: str = ""
     llm: str = ""
     model: str = "gpt-4o-mini"
     api_key_env: str = "OPENAI_API_KEY"
@@ -120,6 +125,7 @@ class DeployConfig:
         return WorldConfig(
             task=self.house_task, seed=self.seed, split=self.split, driver=self.driver,
             wbc=self.wbc, artifacts=self.artifacts, wbc_checkpoint=self.wbc_checkpoint,
+            arm_residual_gain=self.arm_residual_gain, start=self.start,
             camera=self.camera, video_fps=self.video_fps, detector_hz=self.detector_hz,
         )  # fmt: skip
 

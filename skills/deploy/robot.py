@@ -125,6 +125,7 @@ class RuntimeRobot:
             driver, policy, safety, clock, self._operator, self._high_level
         )
         self._t0 = clock.now()
+        self._deadline: float | None = None
         self.estop = False
 
     # ---- what the loop reads -------------------------------------------------------------------
@@ -171,7 +172,14 @@ class RuntimeRobot:
         self._command, self._stamp = command, self.clock.now()
 
     def step(self) -> None:
+        if self._deadline is None:
+            self._deadline = self.clock.now()
         self.loop.run(1)
+        # The tick's period ends at the next deadline: robot time is then the time physics
+        # reached, as `KinematicBase` defines "send, then step" (a FakeClock jumps there). The
+        # deadline accumulates as the loop's does, so both name the same float.
+        self._deadline += self.control_dt
+        self.clock.sleep_until(self._deadline)
         for observe in self.observers:
             observe(self)
 

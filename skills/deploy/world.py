@@ -47,6 +47,8 @@ class WorldConfig:
     wbc: str = "auto"
     artifacts: Path = Path("checkpoints")
     wbc_checkpoint: Path = Path("checkpoints/wbc")
+    arm_residual_gain: float = 1.0
+    start: str = ""
     camera: str = TRACK_CAMERA
     video_fps: float = 5.0
     detector_hz: float = 10.0
@@ -87,7 +89,7 @@ def wbc_policy(cfg: WorldConfig, model, data) -> tuple[Any, SafetyConfig, Any, s
     from wbc.controller import WholeBodyPolicyController
     from wbc.task.kinematics import training_model
 
-    controller = WholeBodyPolicyController(cfg.wbc_checkpoint)
+    controller = WholeBodyPolicyController(cfg.wbc_checkpoint, cfg.arm_residual_gain)
     kp, kd = actuator_gains(training_model(controller.cfg))
     spec = robot_spec(tuple(kp), tuple(kd), controller.cfg.ctrl_dt)
     safety = SafetyConfig.for_robot(spec, zero_on_stale=(TWIST_KEY,))
@@ -108,6 +110,16 @@ def hand_hold(model: mujoco.MjModel, data: mujoco.MjData, command_cfg) -> Comman
     return dataclasses.replace(
         HOLD, ee_pos=ee_pos.astype(np.float32), ee_quat=quat.astype(np.float32)
     )
+
+
+def place_robot(model: mujoco.MjModel, data: mujoco.MjData, x: float, y: float, yaw: float):
+    """Stand the robot (as reset) at (x, y) facing `yaw`, at rest."""
+    a = model.jnt_qposadr[model.joint(robot.ROOT_JOINT).id]
+    v = model.jnt_dofadr[model.joint(robot.ROOT_JOINT).id]
+    data.qpos[a : a + 2] = (x, y)
+    data.qpos[a + 3 : a + 7] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
+    data.qvel[v : v + 6] = 0.0
+    mujoco.mj_forward(model, data)
 
 
 class Recorder:
@@ -223,6 +235,10 @@ def build_world(cfg: WorldConfig, out: Path) -> World:
         closers += [driver.close, fake.close]
     if cfg.driver == "sim":
         scene.reset(sim.model, sim.data, variant)
+    if cfg.start:
+        if not graph.is_waypoint(cfg.start):
+            raise ValueError(f"--start {cfg.start!r} is not a waypoint of the house graph")
+        place_robot(sim.model, sim.data, *graph.waypoint(cfg.start).pose.as_tuple())
     policy, safety, command_cfg, path, source = wbc_policy(cfg, sim.model, sim.data)
     if abs(safety.control_dt - driver_dt(cfg)) > 1e-9:
         raise ValueError(f"the WBC runs at {safety.control_dt} s, the driver at {driver_dt(cfg)} s")

@@ -1,0 +1,68 @@
+"""experiments/deploy.py: the CLI, and short deploy runs in the house on CPU (WBC in the loop)."""
+
+import json
+
+import pytest
+
+from experiments import deploy
+
+HALLWAY = "clean the trash in the hallway"
+
+
+def test_cli_defaults_and_checks():
+    cfg = deploy.parse_args([HALLWAY, "--scene", "house", "--driver", "stub"])
+    assert (cfg.driver, cfg.house_task, cfg.wbc) == ("stub", "trash", "auto")
+    assert deploy.parse_args(["put the book on the top shelf"]).house_task == "shelf"
+    assert cfg.world.task == "trash" and cfg.world.driver == "stub"
+    for bad in (["--driver", "udp"], ["--scene", "kitchen"], ["--wbc", "x"], ["--task", "door"]):
+        with pytest.raises(ValueError):
+            deploy.parse_args([HALLWAY, *bad])
+
+
+def run(tmp_path, *flags):
+    artifacts = tmp_path / "artifacts"  # no wbc/ and no skills/: the in-process WBC, no skills
+    artifacts.mkdir()
+    argv = [HALLWAY, "--artifacts", str(artifacts), "--out-dir", str(tmp_path / "runs"),
+            "--video-fps", "0", "--nav-timeout-s", "8", *flags]  # fmt: skip
+    out = deploy.run(deploy.parse_args(argv))
+    saved = json.loads((tmp_path / "runs" / out["run_dir"].split("/")[-1] / "outcome.json").read_text())
+    assert saved["calls"] == out["calls"] and saved["wbc"]["path"] == "in-process"
+    return out, artifacts
+
+
+def detector_lines(out):
+    from pathlib import Path
+
+    lines = (Path(out["run_dir"]) / "detectors.jsonl").read_text().splitlines()
+    return [json.loads(x) for x in lines]
+
+
+def test_the_run_stops_at_the_learned_skill_without_artifact(tmp_path):
+    out, artifacts = run(tmp_path, "--start", "hallway/trash")
+    (call,) = out["calls"]
+    assert (call["skill"], call["status"], call["waypoint"]) == ("pick", "missing", "hallway/trash")
+    assert call["args"] == {"object": "soda can"}
+    path = artifacts / "skills" / "pick" / "manifest.json"
+    assert out["reason"] == f"no artifact for skill 'pick': looked for {path}"
+    assert out["stopped_by"] == "MissingSkillArtifact" and not out["success"]
+    assert out["exit_code"] == 1 and out["safety_mode"] == "POLICY"
+    lines = detector_lines(out)
+    assert lines[0]["mode"] == "STAND_UP" and lines[-1]["mode"] == "POLICY"
+    assert out["detectors"]["latched"] == {"find": True, "pick": False, "carry": False, "place": False}
+
+
+def test_the_run_navigates_through_the_wbc_first_and_never_fakes_success(tmp_path):
+    out, _ = run(tmp_path)
+    first = out["calls"][0]
+    assert (first["skill"], first["waypoint"]) == ("navigate", "hallway/trash")
+    assert first["status"] in ("success", "failure", "timeout") and first["duration_s"] > 0.5
+    assert out["plan"]["calls"][0]["target"] == "hallway/trash"
+    assert not out["success"] and out["exit_code"] == 1
+    if first["status"] == "success":  # the WBC reached the trash: the pick stops the run
+        assert out["calls"][-1]["status"] == "missing" and "pick" in out["reason"]
+    else:  # navigation failed: retried, then replanned, as the executor does
+        assert "navigate() @ hallway/trash failed" in out["reason"]
+        assert len(out["replans"]) >= 1
+    lines = detector_lines(out)
+    moved = [line["base"][0] for line in lines]
+    assert max(moved) - min(moved) > 0.0 and lines[-1]["t"] == pytest.approx(out["sim_seconds"], abs=0.1)
