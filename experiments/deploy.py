@@ -101,7 +101,9 @@ class DeployConfig:
         if not self.instruction.strip():
             raise ValueError("the instruction is empty")
         if self.scene != "house":
-            raise ValueError(f"--scene must be 'house' (the world with a scene graph), got {self.scene!r}")
+            raise ValueError(
+                f"--scene must be 'house' (the world with a scene graph), got {self.scene!r}"
+            )
         if self.task not in ("", "trash", "shelf"):
             raise ValueError(f"--task must be trash|shelf, got {self.task!r}")
         if self.driver not in DRIVERS:
@@ -193,7 +195,6 @@ def run(cfg: DeployConfig) -> dict[str, Any]:
     """Plan and execute `cfg.instruction`; write and return the outcome (see the docstring)."""
     from rich.console import Console
 
-    from skills.deploy.world import build_world
     from skills.deploy.calls import (
         MissingSkillArtifact,
         RecordedSkill,
@@ -202,6 +203,7 @@ def run(cfg: DeployConfig) -> dict[str, Any]:
         learned_skill,
     )
     from skills.deploy.robot import StartupError
+    from skills.deploy.world import build_world
     from skills.interface import SymbolicState
     from skills.navigation import NavigationConfig
     from skills.planner.executor import PlanExecutor
@@ -212,7 +214,9 @@ def run(cfg: DeployConfig) -> dict[str, Any]:
     console = Console()
     try:
         world = build_world(cfg.world, out)
-        log.info("run %s: %r, house task %s, driver %s", out, cfg.instruction, world.task, cfg.driver)
+        log.info(
+            "run %s: %r, house task %s, driver %s", out, cfg.instruction, world.task, cfg.driver
+        )
         log.info("WBC path: %s (%s)", world.wbc_path, world.wbc_source)
         start = SymbolicState(at_node=world.graph.nearest_waypoint(world.robot.base_pose()))
         planner = make_planner(cfg)

@@ -128,7 +128,12 @@ class RecordedSkill:
         waypoint_of: Callable[[Any], str],
         fault: Callable[[], str],
     ):
-        self.skill, self.records, self._waypoint_of, self._fault = skill, records, waypoint_of, fault
+        self.skill, self.records, self._waypoint_of, self._fault = (
+            skill,
+            records,
+            waypoint_of,
+            fault,
+        )
 
     @property
     def spec(self) -> SkillSpec:

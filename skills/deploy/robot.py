@@ -121,9 +121,7 @@ class RuntimeRobot:
         self.observers = list(observers)
         self._command: Command | None = None
         self._stamp = clock.now()
-        self.loop = ControlLoop(
-            driver, policy, safety, clock, self._operator, self._high_level
-        )
+        self.loop = ControlLoop(driver, policy, safety, clock, self._operator, self._high_level)
         self._t0 = clock.now()
         self._deadline: float | None = None
         self.estop = False

@@ -20,8 +20,6 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from wbc.command import Command
-
 from envs import robot
 from envs.scenes import make_scene
 from envs.scenes.house import STAGES, base_pose, latch
@@ -30,6 +28,7 @@ from runtime.drivers.sim import MujocoDriver, SimConfig
 from runtime.robot_io import robot_spec
 from runtime.safety import SafetyConfig
 from skills.deploy.robot import HOLD, TWIST_KEY, ControllerPolicy, RuntimeRobot, actuator_gains
+from wbc.command import Command
 
 log = logging.getLogger("deploy")
 TRACK_CAMERA = "deploy_track"
@@ -55,11 +54,19 @@ class WorldConfig:
 
 
 def house_model(scene, variant) -> mujoco.MjModel:
-    """The house with its HOME key and a camera that follows the trunk's position."""
+    """The house with its HOME key and a camera that follows the trunk's position.
+
+    The camera looks down at the trunk from above the walls (the house has no ceiling), so no
+    wall hides the robot in any room; its orientation stays fixed in the world.
+    """
     spec = scene.keyed_spec(variant)
+    offset = np.array([-1.2, -1.2, 3.2])
+    look = -offset / np.linalg.norm(offset)
+    right = np.cross(look, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
     spec.body(robot.TRUNK_BODY).add_camera(
-        name=TRACK_CAMERA, pos=[-2.2, -1.6, 1.6], mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACK,
-        xyaxes=[0.6, -0.8, 0.0, 0.35, 0.26, 0.9],
+        name=TRACK_CAMERA, pos=offset, mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACK,
+        xyaxes=[*right, *np.cross(-look, right)],
     )  # fmt: skip
     return spec.compile()
 
@@ -80,7 +87,6 @@ def wbc_policy(cfg: WorldConfig, model, data) -> tuple[Any, SafetyConfig, Any, s
     if found is not None and cfg.wbc != "in-process":
         import runtime
         from runtime.policy import ArtifactPolicy
-
         from wbc.task.config import CommandConfig
 
         art = runtime.load(found)
@@ -247,12 +253,16 @@ def build_world(cfg: WorldConfig, out: Path) -> World:
                         safety.control_dt)  # fmt: skip
 
     def images() -> dict[str, np.ndarray]:
-        return {"head_rgb": sim.render(robot.HEAD_CAMERA), "wrist_rgb": sim.render(robot.WRIST_CAMERA)}
+        return {
+            "head_rgb": sim.render(robot.HEAD_CAMERA),
+            "wrist_rgb": sim.render(robot.WRIST_CAMERA),
+        }
 
     rob = RuntimeRobot(
         driver, policy, safety, clock, lambda: base_pose(sim.model, sim.data),
         observers=[recorder], images=images,
     )  # fmt: skip
+
     def hold() -> Command:
         return hand_hold(sim.model, sim.data, command_cfg)
 

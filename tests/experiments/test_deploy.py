@@ -25,7 +25,9 @@ def run(tmp_path, *flags):
     argv = [HALLWAY, "--artifacts", str(artifacts), "--out-dir", str(tmp_path / "runs"),
             "--video-fps", "0", "--nav-timeout-s", "8", *flags]  # fmt: skip
     out = deploy.run(deploy.parse_args(argv))
-    saved = json.loads((tmp_path / "runs" / out["run_dir"].split("/")[-1] / "outcome.json").read_text())
+    saved = json.loads(
+        (tmp_path / "runs" / out["run_dir"].split("/")[-1] / "outcome.json").read_text()
+    )
     assert saved["calls"] == out["calls"] and saved["wbc"]["path"] == "in-process"
     return out, artifacts
 
@@ -48,7 +50,12 @@ def test_the_run_stops_at_the_learned_skill_without_artifact(tmp_path):
     assert out["exit_code"] == 1 and out["safety_mode"] == "POLICY"
     lines = detector_lines(out)
     assert lines[0]["mode"] == "STAND_UP" and lines[-1]["mode"] == "POLICY"
-    assert out["detectors"]["latched"] == {"find": True, "pick": False, "carry": False, "place": False}
+    assert out["detectors"]["latched"] == {
+        "find": True,
+        "pick": False,
+        "carry": False,
+        "place": False,
+    }
 
 
 def test_the_run_navigates_through_the_wbc_first_and_never_fakes_success(tmp_path):
@@ -65,4 +72,6 @@ def test_the_run_navigates_through_the_wbc_first_and_never_fakes_success(tmp_pat
         assert len(out["replans"]) >= 1
     lines = detector_lines(out)
     moved = [line["base"][0] for line in lines]
-    assert max(moved) - min(moved) > 0.0 and lines[-1]["t"] == pytest.approx(out["sim_seconds"], abs=0.1)
+    assert max(moved) - min(moved) > 0.0 and lines[-1]["t"] == pytest.approx(
+        out["sim_seconds"], abs=0.1
+    )

@@ -39,10 +39,16 @@ def test_recorded_skill_rows_for_success_and_missing(tmp_path):
     out = nav.run(robot, SkillRequest(target=Pose2D(1.0, 0.0)))
     assert out.ok and rows[0].status == "success" and rows[0].waypoint == "wp@1"
     assert rows[0].duration_s == pytest.approx(out.duration_s, abs=1e-3) and rows[0].duration_s > 1
-    pick = RecordedSkill(MissingSkill(PICK, tmp_path / "skills" / "pick"), rows, str, lambda: "tilt")
+    pick = RecordedSkill(
+        MissingSkill(PICK, tmp_path / "skills" / "pick"), rows, str, lambda: "tilt"
+    )
     with pytest.raises(MissingSkillArtifact):
         pick.run(robot, SkillRequest(args={"object": "soda can"}))
-    assert (rows[1].skill, rows[1].status, rows[1].args) == ("pick", "missing", {"object": "soda can"})
+    assert (rows[1].skill, rows[1].status, rows[1].args) == (
+        "pick",
+        "missing",
+        {"object": "soda can"},
+    )
     assert "skills/pick/manifest.json" in rows[1].reason and rows[1].reason.endswith("safety: tilt")
     assert rows[1].start_s == pytest.approx(robot.time(), abs=1e-3)
 
@@ -73,5 +79,7 @@ def test_recording_planner_logs_each_replan_and_delegates():
     assert events == [{"time_s": 1.5, "from": "a", "holding": None, "excluded": {"trash": ["b"]},
                        "calls": [], "grounding_replans": ["gave up kitchen/bin"]}]  # fmt: skip
     with pytest.raises(ValueError):
-        RecordingPlanner(_Planner(True), events, lambda: 2.0).ground([], None, start=SymbolicState())
+        RecordingPlanner(_Planner(True), events, lambda: 2.0).ground(
+            [], None, start=SymbolicState()
+        )
     assert events[-1]["error"] == "ValueError: nothing left"

@@ -46,7 +46,9 @@ def make(policy_cls=HoldPolicy, **safety):
     policy = policy_cls(kp, kd)
     ticks = []
     pose = lambda: (float(driver.data.qpos[0]), float(driver.data.qpos[1]), 0.0)  # noqa: E731
-    rob = RuntimeRobot(driver, policy, cfg, clock, pose, observers=[lambda r: ticks.append(r.time())])
+    rob = RuntimeRobot(
+        driver, policy, cfg, clock, pose, observers=[lambda r: ticks.append(r.time())]
+    )
     return rob, policy, ticks
 
 
@@ -65,7 +67,9 @@ def test_start_stands_up_then_hands_over_to_the_policy():
     assert took == pytest.approx(0.5 + 0.02, abs=0.021)
     assert ticks == pytest.approx([0.02 * (i + 1) for i in range(len(ticks))])
     assert rob.last_command is HOLD and rob.fault == ""
-    rob.send(Command(np.array([0.2, 0.0, 0.0], np.float32), HOLD.ee_pos, HOLD.ee_quat, HOLD.gripper))
+    rob.send(
+        Command(np.array([0.2, 0.0, 0.0], np.float32), HOLD.ee_pos, HOLD.ee_quat, HOLD.gripper)
+    )
     rob.step()
     np.testing.assert_allclose(policy.seen[-1]["base_twist"], [0.2, 0.0, 0.0])
     assert rob.control_dt == 0.02 and "state" in rob.observe()
@@ -74,7 +78,9 @@ def test_start_stands_up_then_hands_over_to_the_policy():
 def test_a_command_not_renewed_goes_stale_and_its_twist_is_zeroed():
     rob, policy, _ = make(stand_up_seconds=0.1, max_command_age=0.1)
     rob.start(1.0)
-    rob.send(Command(np.array([0.4, 0.0, 0.0], np.float32), HOLD.ee_pos, HOLD.ee_quat, HOLD.gripper))
+    rob.send(
+        Command(np.array([0.4, 0.0, 0.0], np.float32), HOLD.ee_pos, HOLD.ee_quat, HOLD.gripper)
+    )
     for _ in range(10):
         rob.step()
     assert policy.seen[-1]["base_twist"].tolist() == [0.0, 0.0, 0.0]
