@@ -29,38 +29,29 @@ import logging
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 if not __package__:  # `python experiments/deploy.py`: the repo root, for `experiments.*`
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import tyro
 
-from experiments.cli import REPO_ROOT, parse
+from experiments.cli import Flat, parse
+from skills.deploy.world import WorldConfig, build_world
 
 log = logging.getLogger("deploy")
-DRIVERS = ("sim", "stub")
-WBC_PATHS = ("auto", "artifact", "in-process")
 
 
 @dataclasses.dataclass(frozen=True)
 class DeployConfig:
-    """Options of one deployment.
+    """Options of one deployment (the house's own in `skills.deploy.world.WorldConfig`).
 
     Attributes:
       instruction: the natural-language task.
       scene: the world (only "house" has a scene graph and per-step detectors).
-      task: the house task whose detectors are recorded, trash|shelf ("" = "shelf" if the
-        instruction mentions a shelf, else "trash").
-      seed: the house variant's seed (its scene graph is exported for the planner).
-      split: the variant's split.
-      artifacts: folder with `wbc/` and `skills/<skill>/` artifacts.
-      driver: sim (C MuJoCo in-process) or stub (Unitree B1/Z1 over loopback UDP to a fake robot).
-      wbc: auto (the artifact if present, else in-process), artifact (required) or in-process.
-      wbc_checkpoint: the training checkpoint for the in-process WBC.
-      arm_residual_gain: the in-process WBC's arm residual scale (1: as trained; the demo tools
-        run 0, `wbc.controller.DEMO_ARM_RESIDUAL_GAIN`).
-      start: the waypoint the robot starts at ("" = the house's spawn pose, hallway/start).
+      world: the house, its driver and WBC path, the recording (flags without prefix: `--driver`,
+        `--artifacts`, `--task`, ...); an empty `--task` is "shelf" if the instruction mentions a
+        shelf, else "trash".
       llm: base URL of an OpenAI-compatible API ("" = offline planner).
       model: model name for --llm.
       api_key_env: environment variable with the API key for --llm.
@@ -68,23 +59,12 @@ class DeployConfig:
       beam_width: nodes expanded per level (0 = the backend's default).
       nav_timeout_s: time budget of one navigation call [s].
       startup_s: time allowed to stand up and enter POLICY mode [s].
-      camera: the camera of the video (deploy_track follows the trunk; head_cam, wrist_cam).
-      video_fps: frames per second of the video (0 = no video).
-      detector_hz: rate of the detector log.
       out_dir: runs go to out_dir/<timestamp>/.
     """
 
     instruction: tyro.conf.Positional[str]
     scene: str = "house"
-    task: str = ""
-    seed: int = 0
-    split: str = "id"
-    artifacts: Path = REPO_ROOT / "checkpoints"
-    driver: str = "sim"
-    wbc: str = "auto"
-    wbc_checkpoint: Path = REPO_ROOT / "checkpoints" / "wbc"
-    arm_residual_gain: float = 1.0
-    start: str = ""
+    world: Annotated[WorldConfig, Flat] = WorldConfig()
     llm: str = ""
     model: str = "gpt-4o-mini"
     api_key_env: str = "OPENAI_API_KEY"
@@ -92,9 +72,6 @@ class DeployConfig:
     beam_width: int = 0
     nav_timeout_s: float = 60.0
     startup_s: float = 5.0
-    camera: str = "deploy_track"
-    video_fps: float = 5.0
-    detector_hz: float = 10.0
     out_dir: Path = Path("runs/deploy")
 
     def __post_init__(self):
@@ -104,32 +81,17 @@ class DeployConfig:
             raise ValueError(
                 f"--scene must be 'house' (the world with a scene graph), got {self.scene!r}"
             )
-        if self.task not in ("", "trash", "shelf"):
-            raise ValueError(f"--task must be trash|shelf, got {self.task!r}")
-        if self.driver not in DRIVERS:
-            raise ValueError(f"--driver must be one of {DRIVERS}, got {self.driver!r}")
-        if self.wbc not in WBC_PATHS:
-            raise ValueError(f"--wbc must be one of {WBC_PATHS}, got {self.wbc!r}")
-        for f in ("nav_timeout_s", "startup_s", "detector_hz"):
+        for f in ("nav_timeout_s", "startup_s"):
             if not getattr(self, f) > 0:
                 raise ValueError(f"--{f.replace('_', '-')} must be > 0, got {getattr(self, f)}")
-        if self.video_fps < 0 or self.beam_width < 0:
-            raise ValueError("--video-fps and --beam-width must be >= 0")
+        if self.beam_width < 0:
+            raise ValueError(f"--beam-width must be >= 0, got {self.beam_width}")
 
     @property
-    def house_task(self) -> str:
-        return self.task or ("shelf" if "shelf" in self.instruction.lower() else "trash")
-
-    @property
-    def world(self):
-        from skills.deploy.world import WorldConfig
-
-        return WorldConfig(
-            task=self.house_task, seed=self.seed, split=self.split, driver=self.driver,
-            wbc=self.wbc, artifacts=self.artifacts, wbc_checkpoint=self.wbc_checkpoint,
-            arm_residual_gain=self.arm_residual_gain, start=self.start,
-            camera=self.camera, video_fps=self.video_fps, detector_hz=self.detector_hz,
-        )  # fmt: skip
+    def house(self) -> WorldConfig:
+        """`world` with its task decided."""
+        task = self.world.task or ("shelf" if "shelf" in self.instruction.lower() else "trash")
+        return dataclasses.replace(self.world, task=task)
 
 
 def parse_args(argv: Sequence[str] | None = None) -> DeployConfig:
@@ -203,7 +165,6 @@ def run(cfg: DeployConfig) -> dict[str, Any]:
         learned_skill,
     )
     from skills.deploy.robot import StartupError
-    from skills.deploy.world import build_world
     from skills.interface import SymbolicState
     from skills.navigation import NavigationConfig
     from skills.planner.executor import PlanExecutor
@@ -213,9 +174,13 @@ def run(cfg: DeployConfig) -> dict[str, Any]:
     handler = _logging(out)
     console = Console()
     try:
-        world = build_world(cfg.world, out)
+        world = build_world(cfg.house, out)
         log.info(
-            "run %s: %r, house task %s, driver %s", out, cfg.instruction, world.task, cfg.driver
+            "run %s: %r, house task %s, driver %s",
+            out,
+            cfg.instruction,
+            world.task,
+            cfg.world.driver,
         )
         log.info("WBC path: %s (%s)", world.wbc_path, world.wbc_source)
         start = SymbolicState(at_node=world.graph.nearest_waypoint(world.robot.base_pose()))
@@ -233,7 +198,7 @@ def run(cfg: DeployConfig) -> dict[str, Any]:
 
         skills = {
             n: wrap(reg.make(n, cfg=NavigationConfig(timeout_s=cfg.nav_timeout_s)))
-            if n == nav else wrap(learned_skill(reg.spec(n), cfg.artifacts))
+            if n == nav else wrap(learned_skill(reg.spec(n), cfg.world.artifacts))
             for n in reg.names
         }  # fmt: skip
         executor = PlanExecutor(
@@ -253,9 +218,9 @@ def run(cfg: DeployConfig) -> dict[str, Any]:
             "instruction": cfg.instruction,
             "scene": cfg.scene,
             "task": world.task,
-            "seed": cfg.seed,
-            "split": cfg.split,
-            "driver": cfg.driver,
+            "seed": cfg.world.seed,
+            "split": cfg.world.split,
+            "driver": cfg.world.driver,
             "wbc": {"path": world.wbc_path, "source": world.wbc_source},
             "plan": result.plan.to_dict(),
             "planning_replans": list(result.replans),

@@ -22,35 +22,66 @@ import numpy as np
 
 from envs import robot
 from envs.scenes import make_scene
-from envs.scenes.house import STAGES, base_pose, latch
+from envs.scenes.house import STAGES, TASKS, base_pose, latch
 from runtime.clock import FakeClock
 from runtime.drivers.sim import MujocoDriver, SimConfig
 from runtime.robot_io import robot_spec
 from runtime.safety import SafetyConfig
 from skills.deploy.robot import HOLD, TWIST_KEY, ControllerPolicy, RuntimeRobot, actuator_gains
 from wbc.command import Command
+from wbc.controller import DEFAULT_WBC_CHECKPOINT
 
 log = logging.getLogger("deploy")
 TRACK_CAMERA = "deploy_track"
 ARTIFACT_DIRS = ("wbc/artifact", "wbc")  # under the artifact folder, first match wins
+DRIVERS = ("sim", "stub")
+WBC_PATHS = ("auto", "artifact", "in-process")
 
 
 @dataclasses.dataclass(frozen=True)
 class WorldConfig:
-    """See `experiments/deploy.py`'s `DeployConfig` for each field."""
+    """The deployed house and how its robot is driven.
 
-    task: str = "trash"
+    Attributes:
+      task: the house task whose detectors are recorded, trash|shelf ("" = the caller decides,
+        e.g. from the instruction; `build_world` needs one).
+      seed: the house variant's seed (its scene graph is exported for the planner).
+      split: the variant's split.
+      driver: sim (C MuJoCo in-process) or stub (Unitree B1/Z1 over loopback UDP to a fake robot
+        that integrates the same model).
+      wbc: auto (the artifact if present, else in-process), artifact (required) or in-process.
+      artifacts: folder with `wbc/artifact/` (or `wbc/`) and `skills/<skill>/` artifacts.
+      wbc_checkpoint: the training checkpoint of the in-process WBC.
+      arm_residual_gain: the in-process WBC's arm residual scale (1: as trained; the demo tools
+        run `wbc.controller.DEMO_ARM_RESIDUAL_GAIN`).
+      start: the waypoint the robot starts at ("" = the house's spawn pose, hallway/start).
+      camera: the video's camera (deploy_track follows the trunk from above; head_cam, wrist_cam).
+      video_fps: frames per second of the video (0 = no video).
+      detector_hz: rate of the detector log.
+    """
+
+    task: str = ""
     seed: int = 0
     split: str = "id"
     driver: str = "sim"
     wbc: str = "auto"
-    artifacts: Path = Path("checkpoints")
-    wbc_checkpoint: Path = Path("checkpoints/wbc")
+    artifacts: Path = DEFAULT_WBC_CHECKPOINT.parent
+    wbc_checkpoint: Path = DEFAULT_WBC_CHECKPOINT
     arm_residual_gain: float = 1.0
     start: str = ""
     camera: str = TRACK_CAMERA
     video_fps: float = 5.0
     detector_hz: float = 10.0
+
+    def __post_init__(self):
+        if self.task not in ("", *TASKS):
+            raise ValueError(f"--task must be one of {TASKS}, got {self.task!r}")
+        if self.driver not in DRIVERS:
+            raise ValueError(f"--driver must be one of {DRIVERS}, got {self.driver!r}")
+        if self.wbc not in WBC_PATHS:
+            raise ValueError(f"--wbc must be one of {WBC_PATHS}, got {self.wbc!r}")
+        if not self.detector_hz > 0 or self.video_fps < 0:
+            raise ValueError("--detector-hz must be > 0 and --video-fps >= 0")
 
 
 def house_model(scene, variant) -> mujoco.MjModel:
@@ -220,6 +251,8 @@ def build_world(cfg: WorldConfig, out: Path) -> World:
     from skills.planner.builder import export_scenes, from_layout
     from skills.planner.scene_graph import SceneGraph
 
+    if not cfg.task:
+        raise ValueError(f"WorldConfig.task must be one of {TASKS} to build the house")
     ensure_headless_gl()
     scene = make_scene("house", task=cfg.task)
     variant = scene.sample(cfg.seed, cfg.split)

@@ -11,9 +11,10 @@ HALLWAY = "clean the trash in the hallway"
 
 def test_cli_defaults_and_checks():
     cfg = deploy.parse_args([HALLWAY, "--scene", "house", "--driver", "stub"])
-    assert (cfg.driver, cfg.house_task, cfg.wbc) == ("stub", "trash", "auto")
-    assert deploy.parse_args(["put the book on the top shelf"]).house_task == "shelf"
-    assert cfg.world.task == "trash" and cfg.world.driver == "stub"
+    assert (cfg.world.driver, cfg.house.task, cfg.world.wbc) == ("stub", "trash", "auto")
+    assert deploy.parse_args(["put the book on the top shelf"]).house.task == "shelf"
+    assert deploy.parse_args([HALLWAY, "--task", "shelf"]).house.task == "shelf"
+    assert (cfg.world.artifacts / "wbc").is_dir()  # the shipped checkpoints, from any folder
     for bad in (["--driver", "udp"], ["--scene", "kitchen"], ["--wbc", "x"], ["--task", "door"]):
         with pytest.raises(ValueError):
             deploy.parse_args([HALLWAY, *bad])
