@@ -24,7 +24,7 @@ import numpy as np
 from envs import robot
 from runtime.clock import Clock
 from runtime.loop import ControlLoop
-from runtime.robot_io import Driver
+from runtime.robot_io import Driver, RobotState
 from runtime.safety import Mode, Operator, PolicyOutput, SafetyConfig
 from skills.interface import Pose2D
 from wbc.command import Command
@@ -37,20 +37,28 @@ HOLD = Command(
     ee_quat=np.array([1.0, 0.0, 0.0, 0.0], np.float32),
     gripper=np.float32(0.0),
 )
-TWIST_KEY = "base_twist"  # the command entry the safety gate zeroes when commands go stale
+# The loop's high-level command entries (the WBC artifact's `command/<key>` inputs) by Command
+# field; "twist" is the entry the safety gate zeroes when commands go stale.
+COMMAND_KEYS = {
+    "base_twist": "twist",
+    "ee_pos": "ee_pos",
+    "ee_quat": "ee_quat",
+    "gripper": "gripper",
+}
+TWIST_KEY = COMMAND_KEYS["base_twist"]
 
 
 def command_inputs(command: Command) -> dict[str, np.ndarray]:
-    """A Command as the loop's high-level command mapping (`command/<field>` of an artifact)."""
+    """A Command as the loop's high-level command mapping."""
     return {
-        f.name: np.atleast_1d(np.asarray(getattr(command, f.name), np.float32))
-        for f in dataclasses.fields(command)
+        key: np.atleast_1d(np.asarray(getattr(command, field), np.float32))
+        for field, key in COMMAND_KEYS.items()
     }
 
 
 def command_from_inputs(cmd: Mapping[str, np.ndarray]) -> Command:
     return Command(
-        base_twist=np.asarray(cmd["base_twist"], np.float32).reshape(3),
+        base_twist=np.asarray(cmd[TWIST_KEY], np.float32).reshape(3),
         ee_pos=np.asarray(cmd["ee_pos"], np.float32).reshape(3),
         ee_quat=np.asarray(cmd["ee_quat"], np.float32).reshape(4),
         gripper=np.float32(np.asarray(cmd["gripper"]).reshape(-1)[0]),
@@ -91,6 +99,31 @@ class ControllerPolicy:
             kd=self.kd,
             gripper=float(ctrl[self._gripper]),
         )
+
+
+class EstimatedDriver:
+    """A driver whose states get the state estimator's `base_pos` / `base_lin_vel` filled in.
+
+    No Unitree SDK packet carries them, and the WBC needs both; on the stub path the fake
+    robot's simulator stands in for the estimator a real robot would run.
+    """
+
+    def __init__(self, driver: Driver, estimate: Callable[[], tuple[np.ndarray, np.ndarray]]):
+        self.driver, self.estimate = driver, estimate
+
+    def observe(self) -> RobotState:
+        rs = self.driver.observe()
+        pos, vel = self.estimate()
+        return dataclasses.replace(rs, base_pos=np.array(pos), base_lin_vel=np.array(vel))
+
+    def send(self, cmd) -> None:
+        self.driver.send(cmd)
+
+    def step(self) -> None:
+        self.driver.step()
+
+    def close(self) -> None:
+        self.driver.close()
 
 
 class StartupError(RuntimeError):

@@ -27,7 +27,14 @@ from runtime.clock import FakeClock
 from runtime.drivers.sim import MujocoDriver, SimConfig
 from runtime.robot_io import robot_spec
 from runtime.safety import SafetyConfig
-from skills.deploy.robot import HOLD, TWIST_KEY, ControllerPolicy, RuntimeRobot, actuator_gains
+from skills.deploy.robot import (
+    HOLD,
+    TWIST_KEY,
+    ControllerPolicy,
+    EstimatedDriver,
+    RuntimeRobot,
+    actuator_gains,
+)
 from wbc.command import Command
 from wbc.controller import DEFAULT_WBC_CHECKPOINT
 
@@ -270,7 +277,15 @@ def build_world(cfg: WorldConfig, out: Path) -> World:
         fake = FakeRobot(model)
         sim = fake.sim
         scene.reset(sim.model, sim.data, variant)
-        driver = UnitreeStubDriver(fake.b1_addr, fake.z1_addr, StubConfig(), clock=clock)
+        stub = UnitreeStubDriver(fake.b1_addr, fake.z1_addr, StubConfig(), clock=clock)
+        root = robot.RobotIndex.from_model(sim.model)
+
+        def estimate() -> tuple[np.ndarray, np.ndarray]:
+            d = sim.data
+            return (d.qpos[root.root_qpos : root.root_qpos + 3].copy(),
+                    d.qvel[root.root_qvel : root.root_qvel + 3].copy())  # fmt: skip
+
+        driver = EstimatedDriver(stub, estimate)
         closers += [driver.close, fake.close]
     if cfg.driver == "sim":
         scene.reset(sim.model, sim.data, variant)

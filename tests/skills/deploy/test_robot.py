@@ -57,7 +57,7 @@ def test_command_mapping_round_trips():
                 np.array([1.0, 0.0, 0.0, 0.0], np.float32), np.float32(1.0))  # fmt: skip
     back = command_from_inputs(command_inputs(c))
     np.testing.assert_array_equal(back.to_array(), c.to_array())
-    assert set(command_inputs(c)) == {"base_twist", "ee_pos", "ee_quat", "gripper"}
+    assert set(command_inputs(c)) == {"twist", "ee_pos", "ee_quat", "gripper"}
 
 
 def test_start_stands_up_then_hands_over_to_the_policy():
@@ -71,7 +71,7 @@ def test_start_stands_up_then_hands_over_to_the_policy():
         Command(np.array([0.2, 0.0, 0.0], np.float32), HOLD.ee_pos, HOLD.ee_quat, HOLD.gripper)
     )
     rob.step()
-    np.testing.assert_allclose(policy.seen[-1]["base_twist"], [0.2, 0.0, 0.0])
+    np.testing.assert_allclose(policy.seen[-1]["twist"], [0.2, 0.0, 0.0])
     assert rob.control_dt == 0.02 and "state" in rob.observe()
 
 
@@ -83,7 +83,7 @@ def test_a_command_not_renewed_goes_stale_and_its_twist_is_zeroed():
     )
     for _ in range(10):
         rob.step()
-    assert policy.seen[-1]["base_twist"].tolist() == [0.0, 0.0, 0.0]
+    assert policy.seen[-1]["twist"].tolist() == [0.0, 0.0, 0.0]
     assert policy.seen[-1]["ee_pos"].tolist() == pytest.approx(HOLD.ee_pos.tolist())
     assert rob.loop.log.stale_commands > 0
 
