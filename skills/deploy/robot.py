@@ -25,7 +25,7 @@ from envs import robot
 from runtime.clock import Clock
 from runtime.loop import ControlLoop
 from runtime.robot_io import Driver, RobotState
-from runtime.safety import Mode, Operator, PolicyOutput, SafetyConfig
+from runtime.safety import Mode, Operator, PolicyOutput, SafetyConfig, stand_progress
 from skills.interface import Pose2D
 from wbc.command import Command
 
@@ -227,8 +227,12 @@ class RuntimeRobot:
         Raises:
           StartupError: safety went to DAMPING, or POLICY was not reached in `max_seconds`.
         """
+        self.send(hold())
         for _ in range(int(np.ceil(max_seconds / self.control_dt))):
-            self.send(hold())
+            # The command is read by the tick that enters POLICY: take the hand's pose afresh
+            # for that tick only (`hold` may be slow), and keep the first one's stamp fresh.
+            due = stand_progress(self.loop.safety, self.loop.state, self.clock.now()) >= 1.0
+            self.send(hold() if self.mode == Mode.STAND_UP and due else self._command or HOLD)
             self.step()
             if self.mode == Mode.POLICY:
                 return self.time()

@@ -5,6 +5,7 @@ import json
 import pytest
 
 from experiments import deploy
+from experiments.cli import REPO_ROOT
 
 HALLWAY = "clean the trash in the hallway"
 
@@ -21,15 +22,20 @@ def test_cli_defaults_and_checks():
 
 
 def run(tmp_path, *flags):
-    artifacts = tmp_path / "artifacts"  # no wbc/ and no skills/: the in-process WBC, no skills
+    # The shipped WBC artifact and no skills/: the exported WBC walks, every learned skill is missing.
+    artifacts = tmp_path / "artifacts"
     artifacts.mkdir()
+    (artifacts / "wbc").symlink_to(REPO_ROOT / "checkpoints" / "wbc", target_is_directory=True)
     argv = [HALLWAY, "--artifacts", str(artifacts), "--out-dir", str(tmp_path / "runs"),
             "--video-fps", "0", "--nav-timeout-s", "8", *flags]  # fmt: skip
     out = deploy.run(deploy.parse_args(argv))
     saved = json.loads(
         (tmp_path / "runs" / out["run_dir"].split("/")[-1] / "outcome.json").read_text()
     )
-    assert saved["calls"] == out["calls"] and saved["wbc"]["path"] == "in-process"
+    assert saved["calls"] == out["calls"] and saved["wbc"] == {
+        "path": "artifact",
+        "source": str(artifacts / "wbc" / "artifact"),
+    }
     return out, artifacts
 
 

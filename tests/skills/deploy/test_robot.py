@@ -1,5 +1,7 @@
 """RuntimeRobot: the skill interface over the runtime loop (FSM, stale commands, time)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -62,11 +64,18 @@ def test_command_mapping_round_trips():
 
 def test_start_stands_up_then_hands_over_to_the_policy():
     rob, policy, ticks = make(stand_up_seconds=0.5)
-    took = rob.start(2.0)
+    holds = []
+
+    def hold():  # the hand's pose, taken once at the start and once for the takeover tick
+        holds.append(dataclasses.replace(HOLD, gripper=np.float32(len(holds))))
+        return holds[-1]
+
+    took = rob.start(2.0, hold)
     assert rob.mode == Mode.POLICY and policy.resets == 1
     assert took == pytest.approx(0.5 + 0.02, abs=0.021)
     assert ticks == pytest.approx([0.02 * (i + 1) for i in range(len(ticks))])
-    assert rob.last_command is HOLD and rob.fault == ""
+    assert len(holds) == 2 and rob.last_command is holds[-1] and rob.fault == ""
+    assert policy.seen[0]["gripper"].tolist() == [1.0]  # the takeover tick saw the fresh hold
     rob.send(
         Command(np.array([0.2, 0.0, 0.0], np.float32), HOLD.ee_pos, HOLD.ee_quat, HOLD.gripper)
     )
