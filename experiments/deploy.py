@@ -161,6 +161,7 @@ def run(cfg: DeployConfig) -> dict[str, Any]:
         MissingSkillArtifact,
         RecordedSkill,
         RecordingPlanner,
+        SafetyStop,
         UnsupportedSkillArtifact,
         learned_skill,
     )
@@ -210,7 +211,7 @@ def run(cfg: DeployConfig) -> dict[str, Any]:
             log.info("standing, POLICY mode after %.2f s", startup)
             report = executor.execute(result.plan, start)
             success, reason = report.success, report.reason
-        except (MissingSkillArtifact, UnsupportedSkillArtifact, StartupError) as e:
+        except (MissingSkillArtifact, UnsupportedSkillArtifact, SafetyStop, StartupError) as e:
             reason, stopped_by = str(e), type(e).__name__
         log.info("%s: %s", "success" if success else "stopped", reason or "all calls succeeded")
         rows = [r.to_dict() for r in records]

@@ -5,7 +5,8 @@ A learned skill runs from `ARTIFACTS/skills/<name>/`. Where that folder has no a
 skill is a `MissingSkill` whose run raises `MissingSkillArtifact` naming the skill and the path:
 a deployment must stop there, not retry or replan around a skill that cannot exist, and never
 report a success it did not see. `RecordedSkill` wraps any skill and appends one `CallRecord`
-per run (also for the missing one, before it raises); `RecordingPlanner` wraps the planner so
+per run (also for the missing one, before it raises) and stops the run with `SafetyStop` once
+the runtime's safety has the robot in damping; `RecordingPlanner` wraps the planner so
 every replan the executor asks for is an event in the record.
 """
 
@@ -27,6 +28,11 @@ class MissingSkillArtifact(RuntimeError):
     def __init__(self, skill: str, path: Path):
         self.skill, self.path = skill, path
         super().__init__(f"no artifact for skill {skill!r}: looked for {path / MANIFEST}")
+
+
+class SafetyStop(RuntimeError):
+    """The runtime's safety FSM went to DAMPING during a call: no skill can act any more (leaving
+    DAMPING takes an operator's reset), so the deployment stops instead of retrying."""
 
 
 class UnsupportedSkillArtifact(RuntimeError):
@@ -165,6 +171,8 @@ class RecordedSkill:
             self._record(robot, request, t0, "error", str(e))
             raise
         self._record(robot, request, t0, outcome.status.value, outcome.reason, outcome.metrics)
+        if fault := self._fault():
+            raise SafetyStop(f"{self.spec.name} ended with the robot in damping: {fault}")
         return outcome
 
 

@@ -269,30 +269,21 @@ def build_world(cfg: WorldConfig, out: Path) -> World:
     clock = FakeClock()
     closers: list = []
     if cfg.driver == "sim":
-        driver = MujocoDriver(model, SimConfig(), clock=clock)
-        sim = driver
+        sim = MujocoDriver(model, SimConfig(), clock=clock)
     else:
-        from runtime.drivers.stub import FakeRobot, StubConfig, UnitreeStubDriver
+        from runtime.drivers.stub import FakeRobot
 
-        fake = FakeRobot(model)
+        fake = FakeRobot(model)  # integrates the model at the SDK's rate (its own timestep)
         sim = fake.sim
-        scene.reset(sim.model, sim.data, variant)
-        stub = UnitreeStubDriver(fake.b1_addr, fake.z1_addr, StubConfig(), clock=clock)
-        root = robot.RobotIndex.from_model(sim.model)
-
-        def estimate() -> tuple[np.ndarray, np.ndarray]:
-            d = sim.data
-            return (d.qpos[root.root_qpos : root.root_qpos + 3].copy(),
-                    d.qvel[root.root_qvel : root.root_qvel + 3].copy())  # fmt: skip
-
-        driver = EstimatedDriver(stub, estimate)
-        closers += [driver.close, fake.close]
-    if cfg.driver == "sim":
-        scene.reset(sim.model, sim.data, variant)
+        closers.append(fake.close)
+    scene.reset(sim.model, sim.data, variant)
     if cfg.start:
         if not graph.is_waypoint(cfg.start):
             raise ValueError(f"--start {cfg.start!r} is not a waypoint of the house graph")
         place_robot(sim.model, sim.data, *graph.waypoint(cfg.start).pose.as_tuple())
+    driver = sim if cfg.driver == "sim" else _stub_driver(fake, clock)
+    if driver is not sim:
+        closers.insert(0, driver.close)
     policy, safety, command_cfg, path, source = wbc_policy(cfg, sim.model, sim.data)
     if abs(safety.control_dt - driver_dt(cfg)) > 1e-9:
         raise ValueError(f"the WBC runs at {safety.control_dt} s, the driver at {driver_dt(cfg)} s")
@@ -315,6 +306,21 @@ def build_world(cfg: WorldConfig, out: Path) -> World:
         return hand_hold(sim.model, sim.data, command_cfg)
 
     return World(cfg.task, variant, graph, rob, recorder, path, source, hold, closers)
+
+
+def _stub_driver(fake, clock) -> EstimatedDriver:
+    """The Unitree stub talking to `fake` (after its state is set: the handshake reads it)."""
+    from runtime.drivers.stub import StubConfig, UnitreeStubDriver
+
+    stub = UnitreeStubDriver(fake.b1_addr, fake.z1_addr, StubConfig(), clock=clock)
+    root = robot.RobotIndex.from_model(fake.sim.model)
+
+    def estimate() -> tuple[np.ndarray, np.ndarray]:
+        d = fake.sim.data
+        return (d.qpos[root.root_qpos : root.root_qpos + 3].copy(),
+                d.qvel[root.root_qvel : root.root_qvel + 3].copy())  # fmt: skip
+
+    return EstimatedDriver(stub, estimate)
 
 
 def driver_dt(cfg: WorldConfig) -> float:

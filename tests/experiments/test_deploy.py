@@ -47,7 +47,9 @@ def detector_lines(out):
 
 
 def test_the_run_stops_at_the_learned_skill_without_artifact(tmp_path):
-    out, artifacts = run(tmp_path, "--start", "hallway/trash")
+    """Over the Unitree stub: B1/Z1 packets on loopback UDP to the fake robot in the house."""
+    out, artifacts = run(tmp_path, "--start", "hallway/trash", "--driver", "stub")
+    assert out["driver"] == "stub"
     (call,) = out["calls"]
     assert (call["skill"], call["status"], call["waypoint"]) == ("pick", "missing", "hallway/trash")
     assert call["args"] == {"object": "soda can"}
@@ -74,9 +76,11 @@ def test_the_run_navigates_through_the_wbc_first_and_never_fakes_success(tmp_pat
     assert not out["success"] and out["exit_code"] == 1
     if first["status"] == "success":  # the WBC reached the trash: the pick stops the run
         assert out["calls"][-1]["status"] == "missing" and "pick" in out["reason"]
-    else:  # navigation failed: retried, then replanned, as the executor does
-        assert "navigate() @ hallway/trash failed" in out["reason"]
-        assert len(out["replans"]) >= 1
+    elif out["stopped_by"] == "SafetyStop":  # safety damped the robot: stop, no retries
+        assert len(out["calls"]) == 1 and out["safety_mode"] == "DAMPING"
+        assert "safety: " in first["reason"] and "in damping" in out["reason"]
+    else:  # navigation failed on its own: retried, then replanned, as the executor does
+        assert "navigate() @ hallway/trash failed" in out["reason"] and out["replans"]
     lines = detector_lines(out)
     moved = [line["base"][0] for line in lines]
     assert max(moved) - min(moved) > 0.0 and lines[-1]["t"] == pytest.approx(

@@ -8,6 +8,7 @@ from skills.deploy.calls import (
     MissingSkillArtifact,
     RecordedSkill,
     RecordingPlanner,
+    SafetyStop,
     learned_skill,
     skill_artifact_dir,
 )
@@ -51,6 +52,18 @@ def test_recorded_skill_rows_for_success_and_missing(tmp_path):
     )
     assert "skills/pick/manifest.json" in rows[1].reason and rows[1].reason.endswith("safety: tilt")
     assert rows[1].start_s == pytest.approx(robot.time(), abs=1e-3)
+
+
+def test_a_call_that_ends_in_damping_stops_the_run_after_its_row():
+    rows, fault = [], []
+    nav = RecordedSkill(NavigationSkill(NAVIGATE), rows, str, lambda: "".join(fault))
+    robot = KinematicBase(Pose2D(0, 0))
+    assert nav.run(robot, SkillRequest(target=Pose2D(0.5, 0.0))).ok
+    fault.append("tilt 1.20 rad > 1.00")
+    with pytest.raises(SafetyStop, match="navigate ended with the robot in damping: tilt"):
+        nav.run(robot, SkillRequest(target=Pose2D(1.0, 0.0)))
+    assert [r.status for r in rows] == ["success", "success"]
+    assert rows[1].reason == "arrived; safety: tilt 1.20 rad > 1.00"
 
 
 class _Planner:
