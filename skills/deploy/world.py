@@ -42,6 +42,7 @@ log = logging.getLogger("deploy")
 TRACK_CAMERA = "deploy_track"
 ARTIFACT_DIRS = ("wbc/artifact", "wbc")  # under the artifact folder, first match wins
 DRIVERS = ("sim", "stub")
+STUB_REPLY_TIMEOUT = 0.5  # s of wall time per UDP answer (see `_stub_driver`)
 WBC_PATHS = ("auto", "artifact", "in-process")
 
 
@@ -312,7 +313,12 @@ def _stub_driver(fake, clock) -> EstimatedDriver:
     """The Unitree stub talking to `fake` (after its state is set: the handshake reads it)."""
     from runtime.drivers.stub import StubConfig, UnitreeStubDriver
 
-    stub = UnitreeStubDriver(fake.b1_addr, fake.z1_addr, StubConfig(), clock=clock)
+    # The house runs on a FakeClock: a reply that is late in wall time (a busy CPU, the fake
+    # robot's thread waiting for the GIL) is not late in robot time, so the driver waits for it
+    # instead of reporting a stale state; a dead link still ends in damping.
+    stub = UnitreeStubDriver(
+        fake.b1_addr, fake.z1_addr, StubConfig(reply_timeout=STUB_REPLY_TIMEOUT), clock=clock
+    )
     root = robot.RobotIndex.from_model(fake.sim.model)
 
     def estimate() -> tuple[np.ndarray, np.ndarray]:
