@@ -173,7 +173,7 @@ def run(cfg: DeployConfig) -> dict[str, Any]:
 
     out = run_dir(cfg)
     handler = _logging(out)
-    console = Console()
+    console = Console(width=None if sys.stdout.isatty() else 140)  # logs keep whole rows
     try:
         world = build_world(cfg.house, out)
         log.info(
