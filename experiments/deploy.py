@@ -37,7 +37,7 @@ if not __package__:  # `python experiments/deploy.py`: the repo root, for `exper
 import tyro
 
 from experiments.cli import Flat, parse
-from skills.deploy.world import WorldConfig, build_world
+from skills.deploy.world import SAFETY, WorldConfig, build_world
 
 log = logging.getLogger("deploy")
 
@@ -233,6 +233,7 @@ def run(cfg: DeployConfig) -> dict[str, Any]:
             "detectors": world.recorder.summary(),
             "loop": world.robot.loop.log.summary(),
             "safety_mode": world.robot.mode.name,
+            "safety_overrides": {k: v for k, v in SAFETY.items()},
             "sim_seconds": round(world.robot.time(), 3),
             "video": world.recorder.video_name,
             "run_dir": str(out),

@@ -14,7 +14,6 @@ sim the simulator's ground truth stands in for the localisation a real robot wou
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -24,7 +23,7 @@ import numpy as np
 from envs import robot
 from runtime.clock import Clock
 from runtime.loop import ControlLoop
-from runtime.robot_io import Driver, RobotState
+from runtime.robot_io import Driver
 from runtime.safety import Mode, Operator, PolicyOutput, SafetyConfig, stand_progress
 from skills.interface import Pose2D
 from wbc.command import Command
@@ -99,31 +98,6 @@ class ControllerPolicy:
             kd=self.kd,
             gripper=float(ctrl[self._gripper]),
         )
-
-
-class EstimatedDriver:
-    """A driver whose states get the state estimator's `base_pos` / `base_lin_vel` filled in.
-
-    No Unitree SDK packet carries them, and the WBC needs both; on the stub path the fake
-    robot's simulator stands in for the estimator a real robot would run.
-    """
-
-    def __init__(self, driver: Driver, estimate: Callable[[], tuple[np.ndarray, np.ndarray]]):
-        self.driver, self.estimate = driver, estimate
-
-    def observe(self) -> RobotState:
-        rs = self.driver.observe()
-        pos, vel = self.estimate()
-        return dataclasses.replace(rs, base_pos=np.array(pos), base_lin_vel=np.array(vel))
-
-    def send(self, cmd) -> None:
-        self.driver.send(cmd)
-
-    def step(self) -> None:
-        self.driver.step()
-
-    def close(self) -> None:
-        self.driver.close()
 
 
 class StartupError(RuntimeError):

@@ -31,17 +31,21 @@ from skills.deploy.robot import (
     HOLD,
     TWIST_KEY,
     ControllerPolicy,
-    EstimatedDriver,
     RuntimeRobot,
     actuator_gains,
 )
 from wbc.command import Command
 from wbc.controller import DEFAULT_WBC_CHECKPOINT
+from wbc.export.sim2sim import DEPLOY_SAFETY
 
 log = logging.getLogger("deploy")
 TRACK_CAMERA = "deploy_track"
 ARTIFACT_DIRS = ("wbc/artifact", "wbc")  # under the artifact folder, first match wins
 DRIVERS = ("sim", "stub")
+# The safety overrides the shipped WBC deploys with (`wbc.export.sim2sim.DEPLOY_SAFETY`: the
+# target step that keeps its arm under the Z1's rated speed), and the stale-command gate on the
+# twist entry this robot sends.
+SAFETY = {**DEPLOY_SAFETY, "zero_on_stale": (TWIST_KEY,)}
 STUB_REPLY_TIMEOUT = 0.5  # s of wall time per UDP answer (see `_stub_driver`)
 WBC_PATHS = ("auto", "artifact", "in-process")
 
@@ -129,7 +133,7 @@ def wbc_policy(cfg: WorldConfig, model, data) -> tuple[Any, SafetyConfig, Any, s
         from wbc.task.config import CommandConfig
 
         art = runtime.load(found)
-        safety = SafetyConfig.for_robot(art.manifest.robot, zero_on_stale=(TWIST_KEY,))
+        safety = SafetyConfig.for_robot(art.manifest.robot, **SAFETY)
         return ArtifactPolicy(art), safety, CommandConfig(), "artifact", str(found)
     from wbc.controller import WholeBodyPolicyController
     from wbc.task.kinematics import training_model
@@ -137,7 +141,7 @@ def wbc_policy(cfg: WorldConfig, model, data) -> tuple[Any, SafetyConfig, Any, s
     controller = WholeBodyPolicyController(cfg.wbc_checkpoint, cfg.arm_residual_gain)
     kp, kd = actuator_gains(training_model(controller.cfg))
     spec = robot_spec(tuple(kp), tuple(kd), controller.cfg.ctrl_dt)
-    safety = SafetyConfig.for_robot(spec, zero_on_stale=(TWIST_KEY,))
+    safety = SafetyConfig.for_robot(spec, **SAFETY)
     policy = ControllerPolicy(controller, model, data, kp, kd)
     return policy, safety, controller.command_cfg, "in-process", str(cfg.wbc_checkpoint)
 
@@ -309,24 +313,16 @@ def build_world(cfg: WorldConfig, out: Path) -> World:
     return World(cfg.task, variant, graph, rob, recorder, path, source, hold, closers)
 
 
-def _stub_driver(fake, clock) -> EstimatedDriver:
-    """The Unitree stub talking to `fake` (after its state is set: the handshake reads it)."""
+def _stub_driver(fake, clock):
+    """The Unitree stub talking to `fake` (after its state is set: the handshake reads it); the
+    fake robot's simulator stands in for the state estimator (base position and velocity)."""
     from runtime.drivers.stub import StubConfig, UnitreeStubDriver
 
     # The house runs on a FakeClock: a reply that is late in wall time (a busy CPU, the fake
     # robot's thread waiting for the GIL) is not late in robot time, so the driver waits for it
     # instead of reporting a stale state; a dead link still ends in damping.
-    stub = UnitreeStubDriver(
-        fake.b1_addr, fake.z1_addr, StubConfig(reply_timeout=STUB_REPLY_TIMEOUT), clock=clock
-    )
-    root = robot.RobotIndex.from_model(fake.sim.model)
-
-    def estimate() -> tuple[np.ndarray, np.ndarray]:
-        d = fake.sim.data
-        return (d.qpos[root.root_qpos : root.root_qpos + 3].copy(),
-                d.qvel[root.root_qvel : root.root_qvel + 3].copy())  # fmt: skip
-
-    return EstimatedDriver(stub, estimate)
+    cfg = StubConfig(reply_timeout=STUB_REPLY_TIMEOUT)
+    return UnitreeStubDriver(fake.b1_addr, fake.z1_addr, cfg, clock=clock, estimator=fake.estimate)
 
 
 def driver_dt(cfg: WorldConfig) -> float:
