@@ -1,15 +1,18 @@
 """Export a trained policy as a `runtime` artifact.
 
     python experiments/export.py wbc RUN --out DIR [--arm-residual-gain G] [--platforms cpu cuda]
+    python experiments/export.py skill RUN --out DIR [--episode FILE] [--golden-frames N]
 
 `wbc`: the whole-body controller of a `train_wbc` run folder (or `checkpoints/wbc`): its whole
-deploy step (`wbc.export`), loadable with `runtime.load(DIR)`. The first word names what is
-exported, so other kinds (skills) add a subcommand here.
+deploy step (`wbc.export`), loadable with `runtime.load(DIR)`. `skill`: a CLIP-ACT skill run
+(`skills.export`: the chunk function with its frozen image backbone, the text tower and the
+tokenizer's vocabulary; `experiments/export_skill.py`), reloaded and re-checked after writing.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -54,7 +57,17 @@ def export_wbc_main(argv: list[str]) -> int:
     return 0
 
 
-COMMANDS: dict[str, Callable[[list[str]], int]] = {"wbc": export_wbc_main}
+def export_skill_main(argv: list[str]) -> int:
+    from experiments import export_skill
+
+    print(json.dumps(export_skill.main(export_skill.parse_args(argv))))
+    return 0
+
+
+COMMANDS: dict[str, Callable[[list[str]], int]] = {
+    "wbc": export_wbc_main,
+    "skill": export_skill_main,
+}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -25,7 +25,7 @@ def test_defaults_export_cpu_and_cuda():
 @pytest.mark.parametrize("argv", [[], ["skill-typo", "x"], ["--out", "a"]])
 def test_unknown_or_missing_kind_is_a_usage_error(argv, capsys):
     assert script.main(argv) == 2
-    assert "usage: export.py {wbc}" in capsys.readouterr().err
+    assert "usage: export.py {wbc,skill}" in capsys.readouterr().err
 
 
 def test_help_lists_the_kinds(capsys):
@@ -43,3 +43,11 @@ def test_bad_export_config_is_an_error(capsys):
     argv = ["wbc", str(DEFAULT_WBC_CHECKPOINT), "--out", "a", "--golden-steps", "0"]
     assert script.main(argv) == 2
     assert "golden_steps" in capsys.readouterr().err
+
+
+def test_skill_kind_reaches_the_skill_exporter(capsys):
+    """`export.py skill ...` parses the skill exporter's own flags (its --help exits 0)."""
+    with pytest.raises(SystemExit) as e:
+        script.main(["skill", "--help"])
+    assert e.value.code == 0
+    assert "--golden-frames" in capsys.readouterr().out
