@@ -120,14 +120,15 @@ def parse_with_preset(
     argv: Sequence[str] | None = None,
     *,
     description: str | None = None,
+    default_preset: str = "default",
 ) -> T:
     """`parse` with the defaults of `--preset NAME` (one of `presets`), read before the other flags.
 
     `cls` must have a `preset` field (so `--preset` shows in `--help`); `presets[name]()` builds
-    the defaults, and its `preset` is set to `name`.
+    the defaults, and its `preset` is set to `name`; without `--preset`, `default_preset`.
     """
     pre = argparse.ArgumentParser(add_help=False)
-    pre.add_argument("--preset", default="default", choices=list(presets))
+    pre.add_argument("--preset", default=default_preset, choices=list(presets))
     known, _ = pre.parse_known_args(argv)
     default = dataclasses.replace(presets[known.preset](), preset=known.preset)
     return parse(cls, argv, default=default, description=description)

@@ -16,3 +16,16 @@ if [ "${WHEELS:-}" != none ]; then
 fi
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv >"$OUT/gpu.txt" 2>&1
 git rev-parse HEAD >>"$OUT/gpu.txt" 2>/dev/null
+
+# NVIDIA EGL for MuJoCo rendering from the carried glvnd debs (.gl/), for the stages that render.
+# Only on an NVIDIA machine: on a CPU machine the unpacked loaders and the vendor file replace
+# Mesa's EGL.
+nvidia_egl() {
+  if [ -d .gl ] && command -v nvidia-smi >/dev/null; then
+    for f in .gl/*.deb; do dpkg -x "$f" /; done
+    ldconfig
+    export __EGL_VENDOR_LIBRARY_FILENAMES=/usr/share/glvnd/egl_vendor.d/10_nvidia.json
+    [ -f "$__EGL_VENDOR_LIBRARY_FILENAMES" ] ||
+      export __EGL_VENDOR_LIBRARY_FILENAMES=/usr/local/nvidia/share/glvnd/egl_vendor.d/10_nvidia.json
+  fi
+}

@@ -17,14 +17,19 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import sys
 import tempfile
 import time
 from pathlib import Path
 from typing import Literal
 
+if not __package__:  # `python experiments/eval_simclip.py`: the repo root, for `experiments.*`
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
 import jax
 import numpy as np
 
+from experiments.cli import parse_with_preset
 from skills.encoders.api import load_pretrained
 from skills.encoders.simclip import shards
 from skills.encoders.simclip.corpus import ALL_NAMES, CorpusConfig
@@ -222,16 +227,9 @@ def main(cfg: EvalSimclipConfig) -> dict:
 
 
 def parse_args(argv: list[str] | None = None) -> EvalSimclipConfig:
-    """tyro CLI over `EvalSimclipConfig`, starting from `--preset`'s defaults."""
-    import argparse
-
-    import tyro
-
-    pre = argparse.ArgumentParser(add_help=False)
-    pre.add_argument("--preset", default="cpu", choices=list(PRESETS))
-    known, _ = pre.parse_known_args(argv)
-    return tyro.cli(
-        EvalSimclipConfig, default=get_config(known.preset), args=argv, description=__doc__
+    """tyro CLI over `EvalSimclipConfig`, starting from `--preset`'s defaults (`cpu` without one)."""
+    return parse_with_preset(
+        EvalSimclipConfig, PRESETS, argv, description=__doc__, default_preset="cpu"
     )
 
 

@@ -51,14 +51,7 @@ run_skill() {
     2>&1 | tee "$OUT/bench_skill.log"
 }
 run_render() {
-  # Only on the GPU machine: unpacking the debs into / on a CPU machine replaces its Mesa EGL.
-  if [ -d .gl ] && command -v nvidia-smi >/dev/null; then
-    for f in .gl/*.deb; do dpkg -x "$f" /; done
-    ldconfig
-    export __EGL_VENDOR_LIBRARY_FILENAMES=/usr/share/glvnd/egl_vendor.d/10_nvidia.json
-    [ -f "$__EGL_VENDOR_LIBRARY_FILENAMES" ] ||
-      export __EGL_VENDOR_LIBRARY_FILENAMES=/usr/local/nvidia/share/glvnd/egl_vendor.d/10_nvidia.json
-  fi
+  nvidia_egl
   MUJOCO_GL=egl timeout "${RENDER_S:-90}" python3 experiments/bench_render.py --json \
     2>&1 | tee "$OUT/bench_render.log"
 }

@@ -17,14 +17,7 @@ PRESET=${PRESET:-full}
 export OUT PYTHONUNBUFFERED=1 MUJOCO_GL=egl PYOPENGL_PLATFORM=egl
 mkdir -p "$OUT"
 source experiments/device_setup.sh
-# Only on an NVIDIA machine: elsewhere the unpacked loaders and the vendor file break Mesa's EGL.
-if [ -d .gl ] && command -v nvidia-smi >/dev/null; then
-  for f in .gl/*.deb; do dpkg -x "$f" /; done
-  ldconfig
-  export __EGL_VENDOR_LIBRARY_FILENAMES=/usr/share/glvnd/egl_vendor.d/10_nvidia.json
-  [ -f "$__EGL_VENDOR_LIBRARY_FILENAMES" ] ||
-    export __EGL_VENDOR_LIBRARY_FILENAMES=/usr/local/nvidia/share/glvnd/egl_vendor.d/10_nvidia.json
-fi
+nvidia_egl
 RUNS=/tmp/simclip-runs
 WORK=/tmp/simclip-out
 rm -rf "$RUNS" "$WORK"

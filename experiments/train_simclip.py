@@ -24,8 +24,12 @@ import time
 from pathlib import Path
 from typing import Literal
 
+if not __package__:  # `python experiments/train_simclip.py`: the repo root, for `experiments.*`
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
 import jax
 
+from experiments.cli import parse_with_preset
 from skills.encoders.simclip import shards
 from skills.encoders.simclip.corpus import CorpusConfig
 from skills.encoders.simclip.io import save_checkpoint
@@ -185,16 +189,9 @@ def main(cfg: TrainSimclipConfig, quiet: bool = False) -> dict:
 
 
 def parse_args(argv: list[str] | None = None) -> TrainSimclipConfig:
-    """tyro CLI over `TrainSimclipConfig`, starting from `--preset`'s defaults."""
-    import argparse
-
-    import tyro
-
-    pre = argparse.ArgumentParser(add_help=False)
-    pre.add_argument("--preset", default="cpu", choices=list(PRESETS))
-    known, _ = pre.parse_known_args(argv)
-    return tyro.cli(
-        TrainSimclipConfig, default=get_config(known.preset), args=argv, description=__doc__
+    """tyro CLI over `TrainSimclipConfig`, starting from `--preset`'s defaults (`cpu` without one)."""
+    return parse_with_preset(
+        TrainSimclipConfig, PRESETS, argv, description=__doc__, default_preset="cpu"
     )
 
 
