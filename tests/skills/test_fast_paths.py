@@ -257,7 +257,10 @@ def test_train_skill_encoder_flags():
     cfg = parse_args(["--preset", "smoke", "--encoder-dtype", "bfloat16"])
     enc = cfg.encoder_config
     assert (enc.dtype, enc.attention_impl) == ("bfloat16", "einsum")
+    # Without weights the default CLIP is the shipped sim CLIP; the flags reach it all the same.
     enc = parse_args(["--encoder-attention-impl", "xla"]).encoder_config
+    assert (enc.dtype, enc.attention_impl, enc.variant) == ("float32", "xla", "sim")
+    enc = parse_args(["--variant", "B/16", "--encoder-attention-impl", "xla"]).encoder_config
     assert (enc.dtype, enc.attention_impl, enc.variant) == ("float32", "xla", "B/16")
     with pytest.raises(ValueError, match="cudnn needs --encoder-dtype bfloat16"):
         TrainSkillConfig(encoder_attention_impl="cudnn")
