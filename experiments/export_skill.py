@@ -15,6 +15,9 @@ import json
 import sys
 from pathlib import Path
 
+if not __package__:  # `python experiments/export_skill.py`: the repo root, for `experiments.*`
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
 import numpy as np
 import tyro
 

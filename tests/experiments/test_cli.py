@@ -97,5 +97,6 @@ def test_every_script_answers_help_from_another_folder(script, tmp_path):
     )
     assert r.returncode == 0, r.stderr
     assert "usage:" in r.stdout
-    if "--checkpoint" in r.stdout:  # the controller's default is the repo's shipped WBC
+    # A WBC `--checkpoint` defaults to the repo's shipped WBC (the sim CLIP scripts' is a CLIP run).
+    if "--checkpoint" in r.stdout and "simclip" not in script:
         assert str(ROOT / "checkpoints" / "wbc") in " ".join(r.stdout.split())

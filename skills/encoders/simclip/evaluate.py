@@ -19,6 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from envs.render import ensure_headless_gl
 from envs.scenes import objects as pools
 from envs.scenes.registry import make_scene
 from skills.encoders.api import EncoderConfig, make_clip
@@ -56,6 +57,7 @@ def scene_renders(
             model, data = scene.build(variant)
             model.vis.global_.offwidth = max(model.vis.global_.offwidth, image_size)
             model.vis.global_.offheight = max(model.vis.global_.offheight, image_size)
+            ensure_headless_gl()  # EGL on a headless machine, whatever MUJOCO_GL said at import
             renderer = mujoco.Renderer(model, image_size, image_size)
             try:
                 for cam in CAMERAS:

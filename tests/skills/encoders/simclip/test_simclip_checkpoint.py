@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from envs import robot
+from envs.render import ensure_headless_gl
 from envs.scenes.base import PALETTE_ID, Obj
 from envs.scenes.tabletop_grasp import TabletopGrasp
 from skills.encoders.api import EncoderConfig, load_pretrained, make_clip
@@ -33,6 +34,7 @@ def _red_cube_render(size: int):
     model, data = scene.build(variant)
     model.vis.global_.offwidth = max(model.vis.global_.offwidth, size)
     model.vis.global_.offheight = max(model.vis.global_.offheight, size)
+    ensure_headless_gl()
     with mujoco.Renderer(model, size, size) as renderer:
         rgb, geom = render_segmented(
             renderer, data, model.camera(robot.HEAD_CAMERA).id, segmentation_option()
