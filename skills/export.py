@@ -31,7 +31,7 @@ from flax import traverse_util
 from jax import export
 
 from runtime.artifact import ArtifactFields, config_hash, write_artifact
-from runtime.manifest import CameraSpec, ChunkSpec, Manifest
+from runtime.manifest import CameraSpec, Manifest
 from runtime.policy import camera_input
 from runtime.skill import (
     ACTIONS,
@@ -44,7 +44,6 @@ from runtime.skill import (
     TOKENS,
 )
 from runtime.tokenizer import VOCAB_FILE
-from skills.act.config import ACTConfig
 from skills.act.model import PolicyInputs
 from skills.act.policy import SkillPolicy
 from skills.encoders.tokenizer import DEFAULT_BPE_PATH
@@ -213,17 +212,6 @@ def skill_config(policy: SkillPolicy) -> dict[str, Any]:
     }
 
 
-def chunk_spec(cfg: ACTConfig) -> ChunkSpec:
-    """The deploy-time chunking and end rule of a policy config (`runtime.skill.ChunkExecutor`)."""
-    return ChunkSpec(
-        chunk_size=cfg.chunk_size,
-        action_steps=cfg.n_action_steps,
-        ensemble_coeff=cfg.temporal_ensemble_coeff,
-        end_threshold=cfg.end_tau,
-        end_consecutive=cfg.end_window,
-    )
-
-
 def export_skill(
     policy: SkillPolicy,
     out_dir: str | Path,
@@ -266,7 +254,7 @@ def export_skill(
         config_hash=config_hash(skill_config(policy)),
         entry=CHUNK_FN,
         cameras=cameras,
-        chunking=chunk_spec(cfg),
+        chunking=cfg.chunk_spec(),
         golden_atol=tol,
         golden_rtol=tol,
         extra_files=extra,

@@ -12,6 +12,7 @@ import dataclasses
 import json
 from typing import Any, Literal
 
+from runtime.manifest import ChunkSpec
 from skills.encoders.layers import check_attention_impl
 
 
@@ -194,6 +195,16 @@ class ACTConfig:
     def attention_dropout_rate(self) -> float:
         """Dropout on attention weights: `attention_dropout`, or `dropout` when that is None."""
         return self.dropout if self.attention_dropout is None else self.attention_dropout
+
+    def chunk_spec(self) -> ChunkSpec:
+        """The deploy-time chunking and end rule (`runtime.skill.ChunkExecutor`, the manifest)."""
+        return ChunkSpec(
+            chunk_size=self.chunk_size,
+            action_steps=self.n_action_steps,
+            ensemble_coeff=self.temporal_ensemble_coeff,
+            end_threshold=self.end_tau,
+            end_consecutive=self.end_window,
+        )
 
     def to_json(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -19,8 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from runtime.end_signal import EndDetector
-from runtime.ensemble import TemporalEnsembler
+from runtime.skill import ChunkExecutor
 from skills.act.backbone import Backbone, backbone_from_meta
 from skills.act.checkpoint import CheckpointError, check_params_match, load_checkpoint
 from skills.act.config import ACTConfig, ACTSpec
@@ -224,30 +223,11 @@ class SkillRunner:
 
     def __init__(self, policy: SkillPolicy, texts: Sequence[str] | str = ()):
         self.policy, self.texts = policy, texts
-        cfg = policy.cfg
-        self.detector = EndDetector(tau=cfg.end_tau, window=cfg.end_window)
-        self.ensembler = (
-            None
-            if cfg.temporal_ensemble_coeff is None
-            else TemporalEnsembler(cfg.temporal_ensemble_coeff, cfg.chunk_size)
-        )
-        self.reset()
+        self.executor = ChunkExecutor(policy.cfg.chunk_spec())
 
     def reset(self):
-        self.detector.reset()
-        if self.ensembler is not None:
-            self.ensembler.reset()
-        self._queue: list[tuple[np.ndarray, float]] = []
+        self.executor.reset()
 
     def step(self, obs: SkillObservation | Mapping[str, Any]) -> tuple[np.ndarray, float, bool]:
         """(action (A,), end probability, stop) for this control step."""
-        if self.ensembler is not None:
-            actions, end = self.policy(obs, self.texts)
-            action, end_p = self.ensembler.update(actions, end)
-        else:
-            if not self._queue:
-                actions, end = self.policy(obs, self.texts)
-                n = self.policy.cfg.n_action_steps
-                self._queue = list(zip(actions[:n], end[:n].tolist(), strict=True))
-            action, end_p = self._queue.pop(0)
-        return action, float(end_p), self.detector.update(end_p)
+        return self.executor.step(lambda: self.policy(obs, self.texts))
