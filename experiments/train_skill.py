@@ -158,9 +158,10 @@ class TrainSkillConfig:
     @property
     def encoder_config(self) -> EncoderConfig:
         if self.uses_sim_clip:  # its variant, size and activation as it was trained
+            sim = encoder_config_of(SIM_CLIP_DIR)
             return dataclasses.replace(
-                encoder_config_of(SIM_CLIP_DIR),
-                image_size=self.image_size or encoder_config_of(SIM_CLIP_DIR).image_size,
+                sim,
+                image_size=self.image_size or sim.image_size,
                 dtype=self.encoder_dtype,
                 attention_impl=self.encoder_attention_impl,
             )
