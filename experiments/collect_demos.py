@@ -44,6 +44,7 @@ from envs.render import CameraConfig, CameraRenderer  # noqa: E402
 from envs.scenes import SCENES, make_scene  # noqa: E402
 from experiments.cli import ControllerArgs, Flat, parse  # noqa: E402
 from skills.data.episodes import EpisodeData, read_episode, write_episode  # noqa: E402
+from skills.eval.media import contact_sheet as frames_sheet  # noqa: E402
 from wbc.teleop.experts.config import expert_config_for  # noqa: E402
 from wbc.teleop.experts.registry import make_expert  # noqa: E402
 from wbc.teleop.rollout import RolloutConfig, run_episode  # noqa: E402
@@ -104,14 +105,8 @@ def contact_sheet(paths: list[Path], frames_per_episode: int = 6) -> np.ndarray:
     rows = []
     for p in paths:
         ep = read_episode(p)
-        idx = np.linspace(0, ep.length - 1, frames_per_episode).round().astype(int)
-        pairs = [np.concatenate([ep.images[c][i] for c in ep.cameras], axis=1) for i in idx]
-        row = np.concatenate(pairs, axis=1)
-        # A green / red bar under each row: the expert's success.
-        bar = np.zeros((4, row.shape[1], 3), np.uint8)
-        bar[:] = (40, 200, 40) if ep.success else (220, 40, 40)
-        rows.append(np.concatenate([row, bar], axis=0))
-    return np.concatenate(rows, axis=0)
+        rows.append(({c: ep.images[c] for c in ep.cameras}, ep.success))
+    return frames_sheet(rows, frames_per_episode)
 
 
 def collect(cfg: CollectConfig) -> dict:

@@ -3,6 +3,7 @@
     python experiments/train_skill.py --data DIR --backbone clip
     python experiments/train_skill.py --data DIR --backbone resnet18 --no-cross-attention
     python experiments/train_skill.py --data DIR --backbone clip --cameras head      # camera ablation
+    python experiments/train_skill.py --preset cpu --data data/demos/tabletop_grasp_id  # 2 cores, < 1 h
     python experiments/train_skill.py --preset smoke --synthetic                      # CPU, < 2 min
     python experiments/train_skill.py --resume runs/skill/<timestamp>-<name>           # continue
 
@@ -58,7 +59,7 @@ from skills.encoders.simclip.io import SHIPPED_DIR as SIM_CLIP_DIR
 from skills.encoders.simclip.io import WEIGHTS_FILE as SIM_CLIP_WEIGHTS
 from skills.encoders.simclip.io import encoder_config_of
 
-Preset = Literal["default", "smoke"]
+Preset = Literal["default", "cpu", "smoke"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,8 +72,9 @@ class TrainSkillConfig:
       synthetic: generate a synthetic dataset (`skills.data.write_synthetic_dataset`) if `data`
         has no episodes.
       synthetic_episodes: episodes to generate.
-      preset: "default" (LeRobot-sized policy, full backbone) or "smoke" (tiny policy and
-        backbone, CPU).
+      preset: "default" (the paper's ACT: chunk 100, d 512, 4 / 1 layers, KL 10; full backbone),
+        "cpu" (a quarter-width ACT on the shipped sim CLIP: trains on 2 cores in under an hour)
+        or "smoke" (tiny policy and backbone, CPU, a minute).
       backbone: frozen image backbone.
       variant: backbone variant (default: the full-size one, "tiny" for the smoke preset).
       weights: pretrained backbone file (None: the shipped sim CLIP for `--backbone clip` without
@@ -210,12 +212,44 @@ def get_config(preset: Preset = "default") -> TrainSkillConfig:
             train=TrainConfig.smoke(),
             name="smoke",
         )
+    if preset == "cpu":
+        return TrainSkillConfig(
+            preset="cpu",
+            act=CPU_ACT,
+            train=TrainConfig(
+                steps=12_000,
+                batch_size=32,
+                lr=1e-4,
+                warmup_steps=500,
+                log_every=100,
+                val_every=1_000,
+                ckpt_every=4_000,
+                val_frames=512,
+            ),
+            name="cpu",
+        )
     if preset == "default":
         return TrainSkillConfig()
-    raise ValueError(f"unknown preset {preset!r}; expected 'default' or 'smoke'")
+    raise ValueError(f"unknown preset {preset!r}; expected one of {list(PRESETS)}")
 
 
-PRESETS = {p: (lambda p=p: get_config(p)) for p in ("default", "smoke")}
+# The CPU preset's policy: ACT's layout (VAE, camera tokens, text map, end head) at a quarter of
+# the width and half the depth, and a 2 s chunk (50 frames at 25 Hz), so a 2-core machine trains
+# it in well under an hour on cached sim-CLIP features. Deployed as ACT is: queried every step
+# with temporal ensembling (m = 0.01, ACT's value).
+CPU_ACT = ACTConfig(
+    chunk_size=50,
+    n_action_steps=1,
+    d_model=256,
+    n_heads=8,
+    dim_feedforward=1024,
+    n_encoder_layers=2,
+    n_decoder_layers=1,
+    n_vae_encoder_layers=2,
+    temporal_ensemble_coeff=0.01,
+)
+
+PRESETS = {p: (lambda p=p: get_config(p)) for p in ("default", "cpu", "smoke")}
 
 
 def parse_args(argv: list[str] | None = None) -> TrainSkillConfig:

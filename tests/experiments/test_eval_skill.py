@@ -1,0 +1,83 @@
+"""collect -> train -> closed-loop evaluation on one tiny demonstration: a tiny policy that overfits
+it reproduces the demonstration's first steps on its scene, and eval_skill reports and writes its
+files (JSON, table, contact sheet, video), refusing demonstration seeds unless told."""
+
+import dataclasses
+import json
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from envs.render import CameraConfig, CameraRenderer  # noqa: E402
+from envs.scenes import make_scene  # noqa: E402
+from experiments import eval_skill, train_skill  # noqa: E402
+from experiments.cli import ControllerArgs  # noqa: E402
+from experiments.collect_demos import CollectConfig, collect  # noqa: E402
+from skills.act.policy import SkillRunner, load_policy  # noqa: E402
+from skills.data.episodes import read_episode  # noqa: E402
+from skills.eval.rollout import ClosedLoopConfig, run_closed_loop  # noqa: E402
+from wbc.controller import DecoupledController  # noqa: E402
+
+SEED, SIZE, HZ = 5, 32, 25.0
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    root = tmp_path_factory.mktemp("skill")
+    collect(CollectConfig(task="button_press", episodes=1, seed=SEED, out=root / "demos",
+                          image_size=SIZE, record_hz=HZ, progress=False,
+                          control=ControllerArgs(controller="decoupled")))  # fmt: skip
+    cfg = train_skill.get_config("smoke")
+    cfg = dataclasses.replace(
+        cfg, data=root / "demos", synthetic=False, runs_dir=root / "runs",
+        cache_dir=root / "cache", quiet=True,
+        train=dataclasses.replace(cfg.train, steps=400, val_every=400, ckpt_every=400,
+                                  log_every=100),
+    )  # fmt: skip
+    summary = train_skill.main(cfg)
+    return root, summary
+
+
+def test_overfit_policy_reproduces_the_demo_start_closed_loop(trained):
+    root, summary = trained
+    demo = read_episode(root / "demos" / "episode_0.hdf5")
+    assert summary["last"]["train/l1"] < 0.5 * summary["first"]["val/l1"]
+    policy = load_policy(summary["run_dir"])
+    scene = make_scene("button_press")
+    variant = scene.sample(SEED, "id")
+    model, data = scene.build(variant)
+    cam = CameraConfig(width=SIZE, height=SIZE, rate_hz=HZ)
+    with CameraRenderer(model, cam) as renderer:
+        ep = run_closed_loop(
+            scene, variant, model, data, DecoupledController(),
+            SkillRunner(policy, scene.task_texts(variant)), renderer,
+            ClosedLoopConfig(policy_hz=HZ, max_seconds=0.8),
+        )  # fmt: skip
+    k = len(ep.actions)
+    assert k >= 10
+    scale = demo.action.std(axis=0) + 1e-2
+    err = np.abs(ep.actions[:k] - demo.action[:k]) / scale
+    # The end-effector targets (the part a press is made of) follow the demonstration's.
+    assert float(np.mean(err[:, 3:10])) < 0.35, err.mean(axis=0)
+
+
+def test_eval_skill_writes_its_report_and_guards_demo_seeds(trained, tmp_path):
+    root, summary = trained
+    args = [summary["run_dir"], "--episodes", "1", "--max-seconds", "0.6", "--videos", "1",
+            "--sheet-episodes", "1", "--no-progress", "--controller", "decoupled",
+            "--out", str(tmp_path)]  # fmt: skip
+    with pytest.raises(ValueError, match="training demonstrations"):
+        eval_skill.main([*args, "--seed", str(SEED)])
+    res = eval_skill.main([*args, "--seed", str(SEED), "--allow-demo-seeds"])
+    assert res["task"] == "button_press" and res["image_size"] == SIZE
+    assert res["policy_hz"] == HZ
+    s = res["splits"]["id"]
+    assert s["episodes"] == 1 and sum(s["end_reasons"].values()) == 1
+    saved = json.loads((tmp_path / "eval.json").read_text())
+    assert saved["episodes"]["id"][0]["seed"] == SEED
+    assert "| id |" in (tmp_path / "EVAL.md").read_text()
+    assert (tmp_path / "contact_sheet_id.png").stat().st_size > 0
+    assert (tmp_path / "videos" / f"id_{SEED}.mp4").stat().st_size > 0

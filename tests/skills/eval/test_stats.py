@@ -1,0 +1,49 @@
+"""Success intervals and episode summaries."""
+
+import numpy as np
+import pytest
+
+from skills.eval.rollout import END_SIGNAL, FALL, TIMEOUT, ClosedLoopEpisode
+from skills.eval.stats import markdown_table, summarize, wilson_interval
+
+
+def _ep(success, reason, seconds=5.0, first=None):
+    return ClosedLoopEpisode(
+        seed=0, split="id", success=success, end_reason=reason, seconds=seconds,
+        first_success_s=first, decisions=3, end_prob=np.zeros(3, np.float32),
+        actions=np.zeros((3, 11), np.float32),
+    )  # fmt: skip
+
+
+def test_wilson_interval_matches_known_values_and_stays_in_unit_range():
+    lo, hi = wilson_interval(0, 10)
+    assert lo == 0.0 and hi == pytest.approx(0.2775, abs=1e-4)
+    lo, hi = wilson_interval(14, 20)
+    assert (lo, hi) == pytest.approx((0.4810, 0.8545), abs=1e-4)
+    assert wilson_interval(20, 20)[1] == 1.0
+    with pytest.raises(ValueError, match="n >= 1"):
+        wilson_interval(0, 0)
+    with pytest.raises(ValueError, match="successes"):
+        wilson_interval(3, 2)
+
+
+def test_summary_counts_end_reasons_false_stops_and_timeliness():
+    eps = [
+        _ep(True, END_SIGNAL, seconds=6.0, first=5.5),  # on time
+        _ep(True, END_SIGNAL, seconds=8.0, first=5.0),  # 3 s late
+        _ep(True, TIMEOUT, seconds=12.0, first=4.0),  # never signalled
+        _ep(False, END_SIGNAL, seconds=2.0),  # false early stop
+        _ep(False, FALL, seconds=3.0),
+    ]
+    s = summarize(eps)
+    assert (s["episodes"], s["successes"], s["success_rate"]) == (5, 3, 0.6)
+    assert s["end_reasons"] == {
+        "end_signal": 3, "timeout": 1, "fall": 1, "non_finite": 0, "diverged": 0,
+    }  # fmt: skip
+    assert s["false_early_stops"] == 1 and s["successes_signalled"] == 2
+    assert s["stopped_within_1s"] == 1 and s["stopped_within_1s_rate"] == pytest.approx(1 / 3, 1e-3)
+    assert s["completion_s_median"] == 8.0
+    table = markdown_table({"id": s}, "t")
+    assert "| id | 3/5 (60%)" in table and "| 1 | 1/3 |" in table
+    with pytest.raises(ValueError):
+        summarize([])
