@@ -230,3 +230,68 @@ def default_qpos(model: mujoco.MjModel) -> np.ndarray:
 def default_ctrl(model: mujoco.MjModel) -> np.ndarray:
     """ctrl of the HOME keyframe."""
     return model.key(HOME_KEY).ctrl.copy()
+
+
+# The robot's slice of qpos / qvel as recorded in demonstrations (`wbc.teleop.rollout`): root
+# (pos 3, quat wxyz 4), legs, arm, fingers; qvel: root (world linear 3, trunk-frame angular 3),
+# then the same joints.
+RECORDED_QPOS = 7 + len(LEG_JOINTS) + len(ARM_JOINTS) + len(FINGER_JOINTS)  # 27
+RECORDED_QVEL = 6 + len(LEG_JOINTS) + len(ARM_JOINTS) + len(FINGER_JOINTS)  # 26
+PROPRIO_SIZE = 3 + len(LEG_JOINTS) + len(ARM_JOINTS) + 1  # gravity, joints, gripper opening
+PROPRIO_VEL_SIZE = 3 + len(LEG_JOINTS) + len(ARM_JOINTS) + 1  # gyro, joint speeds, gripper speed
+
+
+def proprio_from_qpos(qpos, qvel=None):
+    """The proprioception a real robot measures, from the recorded robot qpos (and qvel).
+
+    What an IMU and the joint encoders give, nothing from a world-frame estimator: gravity in the
+    trunk frame (from the root quaternion; invariant to the root's world position and yaw), the
+    12 leg and 6 arm joint angles, and the gripper opening (the left finger: the two fingers are
+    coupled by an equality, and the robot reports one opening, `runtime.robot_io.RobotState`).
+    With `qvel`, the trunk-frame angular velocity (a gyro), the joint speeds and the gripper
+    speed follow; the root's world linear velocity is left out (it needs an estimator).
+
+    Works on numpy and jax arrays alike (indexing and arithmetic only, then one concatenate from
+    the input's own array namespace), so training, export and runtime share it.
+
+    Args:
+      qpos: (..., RECORDED_QPOS) root pos, root quat (w, x, y, z), legs, arm, fingers.
+      qvel: optional (..., RECORDED_QVEL) root linear, root angular (trunk frame), joints.
+
+    Returns:
+      (..., PROPRIO_SIZE) or, with qvel, (..., PROPRIO_SIZE + PROPRIO_VEL_SIZE).
+    """
+    xp = _namespace(qpos)
+    qpos = xp.asarray(qpos)
+    if qpos.shape[-1] != RECORDED_QPOS:
+        raise ValueError(
+            f"proprio_from_qpos: qpos must be (..., {RECORDED_QPOS}) (root 7, legs "
+            f"{len(LEG_JOINTS)}, arm {len(ARM_JOINTS)}, fingers {len(FINGER_JOINTS)}), "
+            f"got shape {qpos.shape}"
+        )
+    if qvel is not None:
+        qvel = xp.asarray(qvel)
+        if qvel.shape[-1] != RECORDED_QVEL or qvel.shape[:-1] != qpos.shape[:-1]:
+            raise ValueError(
+                f"proprio_from_qpos: qvel must be (..., {RECORDED_QVEL}) with qpos's leading "
+                f"dims {qpos.shape[:-1]}, got shape {qvel.shape}"
+            )
+    w, x, y, z = (qpos[..., 3 + i] for i in range(4))
+    n2 = w * w + x * x + y * y + z * z  # unnormalised quaternions rotate by q / |q|
+    # Gravity (0, 0, -1) in the trunk frame: minus the third row of R(q).
+    gravity = [
+        -2.0 * (x * z - w * y) / n2,
+        -2.0 * (y * z + w * x) / n2,
+        -(1.0 - 2.0 * (x * x + y * y) / n2),
+    ]
+    joints = qpos[..., 7 : 7 + len(LEG_JOINTS) + len(ARM_JOINTS) + 1]  # legs, arm, left finger
+    parts = [xp.stack(gravity, axis=-1), joints]
+    if qvel is not None:
+        parts.append(qvel[..., 3 : 6 + len(LEG_JOINTS) + len(ARM_JOINTS) + 1])
+    return xp.concatenate(parts, axis=-1)
+
+
+def _namespace(x):
+    """The array API namespace of `x` (jax.numpy for jax arrays and tracers), numpy otherwise."""
+    get = getattr(x, "__array_namespace__", None)
+    return get() if get is not None else np
