@@ -36,7 +36,7 @@ import jax
 import numpy as np
 
 from experiments.cli import parse_with_preset
-from skills.act.arrays import episode_texts, make_train_arrays, split_episodes
+from skills.act.arrays import data_spec, episode_texts, make_train_arrays, split_episodes
 from skills.act.backbone import load_backbone
 from skills.act.checkpoint import (
     CheckpointError,
@@ -45,11 +45,11 @@ from skills.act.checkpoint import (
     load_meta,
     make_meta,
 )
-from skills.act.config import ACTConfig, ACTSpec
-from skills.act.features import build_feature_cache
+from skills.act.config import ACTConfig
+from skills.act.features import build_feature_cache, cached_episodes
 from skills.act.model import init_act, make_act
 from skills.act.train import TrainConfig, fit
-from skills.data.dataset import episode_paths, load_dataset
+from skills.data.dataset import episode_paths, load_dataset, recording_fps
 from skills.data.normalize import NormStats, dataset_norm_stats
 from skills.data.synthetic import write_synthetic_dataset
 from skills.encoders import EncoderConfig
@@ -89,7 +89,8 @@ class TrainSkillConfig:
       runs_dir: parent of run folders.
       cache_dir: feature-cache root.
       resume: run folder to continue (its saved config is used; only `train.steps` may grow).
-      skip_corrupt: leave corrupt episodes out instead of failing.
+      skip_corrupt: leave corrupt or truncated episodes out (each reported by file, and listed
+        in the summary's "skipped") instead of failing (`--no-skip-corrupt`).
       quiet: no progress bars.
       act: policy config.
       train: optimisation config.
@@ -112,7 +113,7 @@ class TrainSkillConfig:
     runs_dir: Path = Path("runs/skill")
     cache_dir: Path = Path("runs/skill/feature_cache")
     resume: Path | None = None
-    skip_corrupt: bool = False
+    skip_corrupt: bool = True
     quiet: bool = False
     act: ACTConfig = dataclasses.field(default_factory=ACTConfig)
     train: TrainConfig = dataclasses.field(default_factory=TrainConfig)
@@ -291,16 +292,22 @@ def main(cfg: TrainSkillConfig) -> dict[str, Any]:
             cameras=act_cfg.cameras,
             cache_root=cfg.cache_dir,
             progress=lambda done, total: progress.update(task, completed=done, total=total),
+            skip_corrupt=cfg.skip_corrupt,
         )
+    # Corrupt episodes are left out (each named): at reading, or where their images failed.
+    skipped = [(str(p), why) for p, why in dataset.skipped]
+    skipped += [(str(data_dir / name), why) for name, why in cache.skipped]
+    for path, why in skipped:
+        log(f"skipped corrupt episode {path}: {why}")
+    episodes = cached_episodes(dataset, cache)
     log(
         f"feature cache {'built' if built else 'reused'} in {time.time() - t0:.1f} s: "
         f"{cache.path} {cache.features.shape}"
     )
 
     # ---- spec, stats, texts ------------------------------------------------------------------
-    spec = ACTSpec(
-        state_dim=episodes[0].qpos.shape[1],
-        action_dim=episodes[0].action.shape[1],
+    spec = data_spec(
+        episodes,
         feature_dim=backbone.encoder.feature_dim,
         grid=tuple(backbone.encoder.grid),
         text_dim=backbone.text_encoder.embed_dim if act_cfg.cross_attention else 0,
@@ -312,17 +319,26 @@ def main(cfg: TrainSkillConfig) -> dict[str, Any]:
         meta_saved, _ = load_meta(run_dir)
         norm_stats = {k: NormStats.from_json(v) for k, v in meta_saved["norm_stats"].items()}
     else:
-        norm_stats = dataset_norm_stats([episodes[i] for i in train_eps], min_std=cfg.train.min_std)
+        norm_stats = dataset_norm_stats(
+            [episodes[i] for i in train_eps], proprio=spec.proprio, min_std=cfg.train.min_std
+        )
     text_emb = None
     if act_cfg.cross_attention:
         texts = episode_texts(episodes, act_cfg.n_texts)
         text_emb = np.stack([backbone.text_embeddings(t) for t in texts])  # (E, n_texts, D)
-    arrays = make_train_arrays(episodes, cache.features, norm_stats, text_emb)
+    arrays = make_train_arrays(episodes, cache.features, norm_stats, text_emb, proprio=spec.proprio)
 
     # ---- model, resume -----------------------------------------------------------------------
     model = make_act(act_cfg, spec)
     params = init_act(model, jax.random.key(cfg.train.seed))
-    meta = make_meta(act_cfg, spec, backbone.encoder_json(), backbone.info(), norm_stats)
+    meta = make_meta(
+        act_cfg,
+        spec,
+        backbone.encoder_json(),
+        backbone.info(),
+        norm_stats,
+        fps=recording_fps(episodes),
+    )
     opt_state, start = None, 0
     if cfg.resume is not None:
         from skills.act.train import make_optimizer
@@ -362,6 +378,7 @@ def main(cfg: TrainSkillConfig) -> dict[str, Any]:
         quiet=cfg.quiet,
     )
     summary = {"run_dir": str(run_dir), "steps": cfg.train.steps, "params": int(n_params)}
+    summary["skipped"] = [{"path": path, "reason": why} for path, why in skipped]
     if rows:
         summary["first"] = rows[0]
         summary["last"] = rows[-1]

@@ -9,31 +9,95 @@ The skill ABI, by function and input/output name (batch dim B first, B = 1 here)
   the tokenizer's merges file (`runtime.tokenizer.VOCAB_FILE`), so any object word the planner
   passes becomes tokens here, with no training code.
 
-`ChunkExecutor` is the deploy-time chunk logic of the manifest's `chunking`: without ensembling a
-chunk is predicted every `action_steps` steps and executed in order; with `ensemble_coeff`, a
-chunk is predicted every step and the overlapping predictions are averaged (`TemporalEnsembler`).
-Each executed step's end probability (ensembled, when ensembling) feeds the end rule
-(`EndDetector`: `end_consecutive` predictions in a row above `end_threshold` stop the skill).
+`ChunkExecutor` is the deploy-time chunk logic of the manifest's `chunking`: with
+`ensemble_coeff` (the exporter's default, ACT's deployment), a chunk is predicted every step and
+the overlapping predictions are averaged (`TemporalEnsembler`); without, a chunk is predicted
+every `action_steps` steps and executed in order. Each step's end probability (ensembled, when
+ensembling) feeds the end rule once (`EndDetector`: `end_consecutive` predictions in a row above
+`end_threshold` stop the skill).
+
+`SKILL_FILE` (skill.json, one of the artifact's hashed files) says what the manifest cannot:
+the proprio kind of the `proprio` input ("robot": `envs.robot.proprio_from_qpos`, built here from
+a driver's `RobotState` by `proprio_from_state`; "qpos": a raw vector of another robot) and the
+rate the skill acts at (`fps`: one action per recorded frame of its training data; hold each
+action for `hold_steps(fps, control_hz)` control steps). Artifacts without it read as
+("qpos", fps unknown).
 """
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
+from envs import robot
 from runtime.artifact import Artifact
 from runtime.end_signal import EndDetector
 from runtime.ensemble import TemporalEnsembler
 from runtime.manifest import ArtifactError, ChunkSpec
 from runtime.policy import camera_input
+from runtime.robot_io import RobotState
 from runtime.tokenizer import VOCAB_FILE, ClipTokenizer
 
 CHUNK_FN, TEXT_FN = "chunk", "text"
 IMAGE_PREFIX, PROPRIO, TEXT_EMB, TOKENS = "image/", "proprio", "text_emb", "tokens"
 ACTIONS, END_PROB = "actions", "end_prob"
+SKILL_FILE = "skill.json"
 
 Chunk = tuple[np.ndarray, np.ndarray]  # actions (k, A), end probabilities (k,)
+
+
+def hold_steps(fps: float | None, control_hz: float) -> int:
+    """Control steps each policy action is held for: control_hz / fps, a whole number.
+
+    Raises:
+      ValueError: unknown fps, or a rate that does not divide the control rate.
+    """
+    if fps is None:
+        raise ValueError(
+            "the skill's frame rate is unknown (a checkpoint / artifact from before it was "
+            "recorded): pass the rate its demonstrations were recorded at"
+        )
+    if not (fps > 0 and control_hz > 0):
+        raise ValueError(f"rates must be > 0, got fps={fps}, control_hz={control_hz}")
+    k = control_hz / fps
+    if k < 1 or abs(k - round(k)) > 1e-6:
+        raise ValueError(
+            f"the skill acts at {fps:g} Hz, which does not divide the {control_hz:g} Hz control rate"
+        )
+    return int(round(k))
+
+
+def proprio_from_state(state: RobotState) -> np.ndarray:
+    """(envs.robot.PROPRIO_SIZE,) float32 proprio of a driver's measurement: the same
+    `envs.robot.proprio_from_qpos` the policy was trained on, over the recorded qpos layout (the
+    root position, which it ignores, zero; both fingers at the one reported opening)."""
+    joints = np.asarray(state.joint_pos, np.float64)
+    if joints.shape != (len(robot.LEG_JOINTS) + len(robot.ARM_JOINTS),):
+        raise ValueError(f"RobotState.joint_pos has shape {joints.shape}, expected (18,)")
+    grip = float(state.gripper_pos)
+    qpos = np.concatenate([np.zeros(3), np.asarray(state.base_quat, np.float64), joints,
+                           [grip] * len(robot.FINGER_JOINTS)])  # fmt: skip
+    return np.asarray(robot.proprio_from_qpos(qpos), np.float32)
+
+
+def read_skill_info(artifact: Artifact) -> dict:
+    """The artifact's `SKILL_FILE` ({"proprio", "fps", ...}), or the defaults without one."""
+    info = {"proprio": "qpos", "fps": None}
+    if SKILL_FILE not in artifact.manifest.files:
+        return info
+    where = str(artifact.directory / SKILL_FILE)
+    try:
+        info.update(json.loads((artifact.directory / SKILL_FILE).read_text()))
+    except (OSError, ValueError) as e:
+        raise ArtifactError(where, "(file)", f"cannot read: {e}") from e
+    if info["proprio"] not in ("qpos", "robot"):
+        raise ArtifactError(where, "proprio", f"must be 'qpos' or 'robot', got {info['proprio']!r}")
+    fps = info["fps"]
+    if fps is not None and not (isinstance(fps, int | float) and fps > 0):
+        raise ArtifactError(where, "fps", f"must be a positive rate or null, got {fps!r}")
+    return info
 
 
 class ChunkExecutor:
@@ -95,6 +159,15 @@ class ArtifactSkill:
         text_shape = specs[TEXT_EMB].shape[1:] if self.uses_text else (0, 0)
         self.n_texts, self.text_dim = (int(d) for d in text_shape)
         self.executor = ChunkExecutor(m.chunking)
+        info = read_skill_info(artifact)
+        self.proprio_kind: str = info["proprio"]
+        self.fps: float | None = None if info["fps"] is None else float(info["fps"])
+        self.proprio_dim = int(specs[PROPRIO].shape[1])
+        if self.proprio_kind == "robot" and self.proprio_dim != robot.PROPRIO_SIZE:
+            raise ArtifactError(
+                where, f"functions.{CHUNK_FN}.inputs.{PROPRIO}",
+                f"proprio 'robot' is {robot.PROPRIO_SIZE} wide, the input is {self.proprio_dim}",
+            )  # fmt: skip
         self._text_emb: np.ndarray | None = None
         self._tokenizer: ClipTokenizer | None = None
         if texts and self.uses_text:
@@ -134,6 +207,19 @@ class ArtifactSkill:
     def reset(self) -> None:
         self.executor.reset()
 
+    def hold_steps(self, control_hz: float) -> int:
+        """Control steps each action is held for (`hold_steps(self.fps, control_hz)`)."""
+        return hold_steps(self.fps, control_hz)
+
+    def proprio(self, state: RobotState) -> np.ndarray:
+        """The `proprio` input of a driver's measurement (`proprio_from_state`)."""
+        if self.proprio_kind != "robot":
+            raise ValueError(
+                f"{self.artifact.directory}: this skill takes a raw 'qpos' proprio of another "
+                "robot, which a RobotState does not give; pass the vector to `step` yourself"
+            )
+        return proprio_from_state(state)
+
     def predict(self, images: Mapping[str, np.ndarray], proprio: np.ndarray) -> Chunk:
         """One chunk: actions (k, A) and end probabilities (k,) from uint8 camera images."""
         if self.uses_text and self._text_emb is None:
@@ -151,5 +237,6 @@ class ArtifactSkill:
     def step(
         self, images: Mapping[str, np.ndarray], proprio: np.ndarray
     ) -> tuple[np.ndarray, float, bool]:
-        """(action (A,), end probability, stop) for this control step."""
+        """(action (A,), end probability, stop) for this policy step (one frame period; see
+        `hold_steps`). `proprio`: (S,), e.g. `self.proprio(robot_state)`."""
         return self.executor.step(lambda: self.predict(images, proprio))

@@ -11,13 +11,18 @@ backbone's own mean/std are applied inside, where training applied them). Policy
 normalisation arrays are the `params` argument (safetensors), not constants, so the StableHLO
 stays small.
 
-The golden pairs are recorded frames run through the training-time `SkillPolicy`, so every load
-re-checks parity with the trained model, not only with the exporter's own trace.
+The `proprio` input is the policy state, not the raw qpos: for our robot
+`envs.robot.proprio_from_qpos` (gravity, joint angles, gripper; no world pose), which the runtime
+builds from a driver's `RobotState` (`runtime.skill.proprio_from_state`). `skill.json`
+(`runtime.skill.SKILL_FILE`) records that kind and the rate the skill acts at (the training data's
+fps). The golden pairs are recorded frames run through the training-time `SkillPolicy`, so every
+load re-checks parity with the trained model, not only with the exporter's own trace.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
 import shutil
 import subprocess
 from collections.abc import Mapping, Sequence
@@ -39,6 +44,7 @@ from runtime.skill import (
     END_PROB,
     IMAGE_PREFIX,
     PROPRIO,
+    SKILL_FILE,
     TEXT_EMB,
     TEXT_FN,
     TOKENS,
@@ -46,6 +52,7 @@ from runtime.skill import (
 from runtime.tokenizer import VOCAB_FILE
 from skills.act.model import PolicyInputs
 from skills.act.policy import SkillPolicy
+from skills.data.proprio import episode_state
 from skills.encoders.tokenizer import DEFAULT_BPE_PATH
 
 PLATFORMS = ("cpu", "cuda")
@@ -146,7 +153,8 @@ def export_fn(fn, weights, example_inputs, platforms=PLATFORMS) -> export.Export
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Frames:
-    """Recorded frames for the golden pairs: images camera -> (T, H, W, 3) uint8, qpos (T, S)."""
+    """Recorded frames for the golden pairs: images camera -> (T, H, W, 3) uint8, qpos (T, nq) the
+    full recorded qpos (the policy's observation; the artifact's `proprio` is derived from it)."""
 
     images: Mapping[str, np.ndarray]
     qpos: np.ndarray
@@ -179,7 +187,7 @@ def chunk_golden(
         IMAGE_PREFIX + c.name: np.concatenate([camera_input(im, c) for im in frames.images[c.name]])
         for c in cameras
     }
-    inputs[PROPRIO] = np.asarray(frames.qpos, np.float32)
+    inputs[PROPRIO] = episode_state(frames.qpos, policy.spec.proprio)  # (T, S)
     if policy.cfg.cross_attention:
         emb = policy._texts(list(frames.texts))  # the policy's rule: first n_texts, last repeated
         inputs[TEXT_EMB] = np.repeat(emb[None].astype(np.float32), n, axis=0)
@@ -209,6 +217,17 @@ def skill_config(policy: SkillPolicy) -> dict[str, Any]:
         "encoder": policy.backbone.encoder_json(),
         "backbone": policy.backbone.info(),
         "norm_stats": {k: v.to_json() for k, v in policy.norm_stats.items()},
+        "fps": policy.fps,
+    }
+
+
+def skill_info(policy: SkillPolicy) -> dict[str, Any]:
+    """`SKILL_FILE`'s content: the proprio kind and sizes, and the rate the skill acts at."""
+    return {
+        "proprio": policy.spec.proprio,
+        "qpos_dim": policy.spec.qpos_dim,
+        "state_dim": policy.spec.state_dim,
+        "fps": policy.fps,
     }
 
 
@@ -231,7 +250,8 @@ def export_skill(
     weights = {CHUNK_FN: chunk_weights(policy)}
     exported = {CHUNK_FN: export_fn(make_chunk_fn(policy), weights[CHUNK_FN], g_in, platforms)}
     golden = {CHUNK_FN: (g_in, g_out)}
-    extra: tuple[str, ...] = ()
+    (out / SKILL_FILE).write_text(json.dumps(skill_info(policy), indent=1))
+    extra: tuple[str, ...] = (SKILL_FILE,)
     if policy.backbone.text_encoder is not None:
         weights[TEXT_FN] = flatten({"text": policy.backbone.params["text"]}, "text")
         words = sorted(set(frames.texts)) or ["object"]
@@ -243,7 +263,7 @@ def export_skill(
         shutil.copyfile(DEFAULT_BPE_PATH, out / VOCAB_FILE)
         notice = DEFAULT_BPE_PATH.parent / "NOTICE"  # the merges file's MIT licence travels along
         shutil.copyfile(notice, out / "NOTICE.tokenizer")
-        extra = (VOCAB_FILE, "NOTICE.tokenizer")
+        extra += (VOCAB_FILE, "NOTICE.tokenizer")
     tol = TOLERANCE[
         "bfloat16" if "bfloat16" in (cfg.dtype, policy.backbone.cfg.dtype) else "float32"
     ]

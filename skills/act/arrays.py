@@ -13,10 +13,12 @@ from typing import Any
 import numpy as np
 from flax import struct
 
+from skills.act.config import ACTSpec
 from skills.act.loss import ACTBatch
 from skills.act.model import PolicyInputs
 from skills.data.episodes import EpisodeData
 from skills.data.normalize import NormStats
+from skills.data.proprio import episode_state, proprio_kind, state_dim
 
 
 @struct.dataclass
@@ -25,7 +27,7 @@ class TrainArrays:
 
     Attributes:
       features: (N, n_cam, h, w, C) float16 backbone maps.
-      state: (N, S) normalised qpos.
+      state: (N, S) normalised policy state (`skills.data.proprio`).
       action: (N, A) normalised actions.
       end: (N,) float32 end labels.
       episode: (N,) int32 episode of each frame.
@@ -81,20 +83,48 @@ def episode_texts(episodes: Sequence[EpisodeData], n_texts: int) -> list[tuple[s
     return out
 
 
+def data_spec(
+    episodes: Sequence[EpisodeData], *, feature_dim: int, grid: tuple[int, int], text_dim: int
+) -> ACTSpec:
+    """The policy's data spec: its state is `skills.data.proprio`'s kind for the episodes' qpos
+    width (our robot's recorded qpos -> "robot": no world position or yaw).
+
+    Raises:
+      ValueError: episodes of different qpos or action widths.
+    """
+    widths = {(e.qpos.shape[1], e.action.shape[1]) for e in episodes}
+    if len(widths) != 1:
+        raise ValueError(f"episodes have different (qpos, action) widths: {sorted(widths)}")
+    ((nq, na),) = widths
+    kind = proprio_kind(nq)
+    return ACTSpec(
+        state_dim=state_dim(kind, nq),
+        action_dim=na,
+        feature_dim=feature_dim,
+        grid=grid,
+        text_dim=text_dim,
+        proprio=kind,
+    )
+
+
 def make_train_arrays(
     episodes: Sequence[EpisodeData],
     features: np.ndarray,
     norm_stats: dict[str, NormStats],
     text_emb: np.ndarray | None,
+    *,
+    proprio: str,
 ) -> TrainArrays:
-    """Host arrays of the dataset (features may be a memmap; they are not copied here)."""
+    """Host arrays of the dataset (features may be a memmap; they are not copied here); the
+    state is `proprio`'s vector of each frame's qpos (the spec's `proprio`)."""
     lengths = [e.length for e in episodes]
     if features.shape[0] != sum(lengths):
         raise ValueError(f"features have {features.shape[0]} frames, episodes {sum(lengths)}")
     cat = lambda xs: np.concatenate(xs, axis=0)  # noqa: E731
+    state = cat([episode_state(e.qpos, proprio) for e in episodes])
     return TrainArrays(
         features=features,
-        state=norm_stats["state"].normalize(cat([e.qpos for e in episodes])).astype(np.float32),
+        state=norm_stats["state"].normalize(state).astype(np.float32),
         action=norm_stats["action"].normalize(cat([e.action for e in episodes])).astype(np.float32),
         end=cat([e.end for e in episodes]).astype(np.float32),
         episode=np.repeat(np.arange(len(episodes), dtype=np.int32), lengths),

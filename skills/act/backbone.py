@@ -65,6 +65,7 @@ class Backbone:
         cameras: Sequence[str],
         cache_root: str | os.PathLike,
         progress: Callable[[int, int], None] | None = None,
+        skip_corrupt: bool = False,
     ) -> tuple[FeatureCache, bool]:
         """`build_feature_cache` of these episodes under this backbone: (cache, built)."""
         return build_feature_cache(
@@ -76,6 +77,7 @@ class Backbone:
             cameras=cameras,
             cache_root=cache_root,
             progress=progress,
+            skip_corrupt=skip_corrupt,
         )
 
     def text_embeddings(self, texts: Sequence[str]) -> np.ndarray:

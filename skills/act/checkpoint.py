@@ -3,7 +3,9 @@
 An orbax `CheckpointManager` folder (`<run>/checkpoints/<step>/`) with two items:
 - `state`: {"params", "opt_state", "step"} (orbax StandardSave);
 - `meta`: JSON with the ACTConfig, the data spec, the encoder config and the fingerprint of the
-  frozen backbone weights the features came from, and the per-dimension normalisation stats.
+  frozen backbone weights the features came from, the per-dimension normalisation stats, and the
+  frame rate of the training data (`fps`: one action per recorded frame, so the deployed policy
+  acts at that rate; absent in checkpoints written before it was recorded).
 So a checkpoint reloads without the experiment file, and a policy refuses backbone weights other
 than those it was trained on. The backbone weights themselves are not stored (they are frozen and
 large); `meta["backbone"]` says where they came from (a weights file, or a seed for random init).
@@ -44,6 +46,8 @@ class SkillCheckpoint:
       params: policy params.
       step: training step.
       opt_state: optimizer state (only when restored with a target).
+      fps: frames per second of the training data, the rate the policy acts at (None: a
+        checkpoint from before the rate was recorded).
     """
 
     act: ACTConfig
@@ -54,6 +58,7 @@ class SkillCheckpoint:
     params: Params
     step: int
     opt_state: Any = None
+    fps: float | None = None
 
 
 def make_meta(
@@ -62,8 +67,13 @@ def make_meta(
     encoder: dict[str, Any],
     backbone: dict[str, Any],
     norm_stats: dict[str, NormStats],
+    *,
+    fps: float,
 ) -> dict[str, Any]:
-    """The JSON item of a checkpoint."""
+    """The JSON item of a checkpoint; `fps` is the training data's frame rate
+    (`skills.data.dataset.recording_fps`)."""
+    if not (isinstance(fps, int | float) and fps > 0):
+        raise ValueError(f"make_meta: fps must be a positive frame rate, got {fps!r}")
     return {
         "format": FORMAT,
         "version": VERSION,
@@ -72,6 +82,7 @@ def make_meta(
         "encoder": dict(encoder),
         "backbone": dict(backbone),
         "norm_stats": {k: v.to_json() for k, v in norm_stats.items()},
+        "fps": float(fps),
     }
 
 
@@ -181,6 +192,7 @@ def load_checkpoint(
         params=state["params"],
         step=int(state["step"]),
         opt_state=state.get("opt_state"),
+        fps=None if meta.get("fps") is None else float(meta["fps"]),
     )
 
 

@@ -2,8 +2,11 @@
 
 Defaults follow LeRobot's ACT (chunk 100, d_model 512, 8 heads, FFN 3200, 4 encoder layers, one
 decoder layer, latent 32, dropout 0.1, post-norm, KL weight 10, AdamW 1e-5); the WildLMa parts
-(image-text cross-attention map, end head) are on by default. Input sizes are not here: they come
-from the data (`ACTSpec`).
+(image-text cross-attention map, end head) are on by default. Deployment defaults to ACT's own:
+the policy is queried at every step and overlapping chunks are temporally ensembled (m = 0.01),
+and the skill stops when the end probability exceeds tau = 0.8 on 10 consecutive predictions, as
+WildLMa does (LeRobot defaults to open-loop chunks instead). These fields only shape deployment
+(`chunk_spec`), never training. Input sizes are not here: they come from the data (`ACTSpec`).
 """
 
 from __future__ import annotations
@@ -12,7 +15,9 @@ import dataclasses
 import json
 from typing import Any, Literal
 
+from envs import robot
 from runtime.manifest import ChunkSpec
+from skills.data.proprio import Proprio, check_kind
 from skills.encoders.layers import check_attention_impl
 
 
@@ -22,7 +27,7 @@ class ACTConfig:
 
     Attributes:
       chunk_size: k, actions predicted per query.
-      n_action_steps: actions executed per query at deployment without ensembling (<= k).
+      n_action_steps: actions executed per query at deployment (<= k); 1 with ensembling.
       d_model: transformer width.
       n_heads: attention heads (must divide d_model).
       dim_feedforward: FFN hidden width.
@@ -46,7 +51,8 @@ class ACTConfig:
       map_dropout: dropout rate on the map at training time (per element; the paper uses dropout
         on it to prevent over-reliance).
       temporal_ensemble_coeff: m of ACT's exponential temporal ensembling w_i = exp(-m i), i = 0
-        the oldest prediction; None = off (LeRobot default). Needs n_action_steps == 1.
+        the oldest prediction (ACT's 0.01, the default); None = off: chunks of n_action_steps run
+        open loop (LeRobot's default). Needs n_action_steps == 1.
       end_tau: end-probability threshold of the deployment end detector.
       end_window: consecutive predictions above `end_tau` that stop the skill.
       dtype: compute dtype of the policy ("float32" or "bfloat16"; params stay float32).
@@ -73,7 +79,7 @@ class ACTConfig:
     """
 
     chunk_size: int = 100
-    n_action_steps: int = 100
+    n_action_steps: int = 1
     d_model: int = 512
     n_heads: int = 8
     dim_feedforward: int = 3200
@@ -93,7 +99,7 @@ class ACTConfig:
     cross_attention: bool = True
     n_texts: int = 1
     map_dropout: float = 0.1
-    temporal_ensemble_coeff: float | None = None
+    temporal_ensemble_coeff: float | None = 0.01
     end_tau: float = 0.8
     end_window: int = 10
     dtype: Literal["float32", "bfloat16"] = "float32"
@@ -148,7 +154,8 @@ class ACTConfig:
         need(self.n_texts >= 1, f"n_texts must be >= 1, got {self.n_texts}")
         need(
             self.temporal_ensemble_coeff is None or self.n_action_steps == 1,
-            "temporal ensembling queries every step: set n_action_steps=1",
+            f"temporal ensembling queries every step: set n_action_steps=1 (got "
+            f"{self.n_action_steps}), or temporal_ensemble_coeff=None for open-loop chunks",
         )
         need(0.0 < self.end_tau < 1.0, f"end_tau must be in (0, 1), got {self.end_tau}")
         need(self.end_window >= 1, f"end_window must be >= 1, got {self.end_window}")
@@ -173,10 +180,14 @@ class ACTConfig:
 
     @classmethod
     def smoke(cls, **overrides: Any) -> ACTConfig:
-        """A tiny policy for tests and CPU smoke runs."""
+        """A tiny policy for tests and CPU smoke runs.
+
+        Asking for `n_action_steps` > 1 (and no `temporal_ensemble_coeff`) means open-loop chunks.
+        """
+        if overrides.get("n_action_steps", 1) > 1:
+            overrides.setdefault("temporal_ensemble_coeff", None)
         base = dict(
             chunk_size=8,
-            n_action_steps=8,
             d_model=32,
             n_heads=2,
             dim_feedforward=64,
@@ -219,11 +230,14 @@ class ACTSpec:
     """Input and output sizes, taken from the data and the backbone.
 
     Attributes:
-      state_dim: proprio size S (qpos).
+      state_dim: S, the policy's state size (`skills.data.proprio.state_dim`).
       action_dim: A.
       feature_dim: C of the backbone's dense map.
       grid: (h, w) of the backbone's dense map.
       text_dim: D of the text embedding (0 without cross-attention).
+      proprio: how the state comes from the recorded qpos (`skills.data.proprio`): "robot"
+        (`envs.robot.proprio_from_qpos` of our robot's 27-wide qpos: no world position or yaw)
+        or "qpos" (as recorded; the default, so specs written before the field load unchanged).
     """
 
     state_dim: int
@@ -231,6 +245,7 @@ class ACTSpec:
     feature_dim: int
     grid: tuple[int, int]
     text_dim: int = 0
+    proprio: Proprio = "qpos"
 
     def __post_init__(self):
         for name in ("state_dim", "action_dim", "feature_dim"):
@@ -239,6 +254,18 @@ class ACTSpec:
         if len(self.grid) != 2 or min(self.grid) < 1:
             raise ValueError(f"ACTSpec.grid must be (h, w) >= 1, got {self.grid}")
         object.__setattr__(self, "grid", tuple(int(g) for g in self.grid))
+        check_kind(self.proprio)
+        if self.proprio == "robot" and self.state_dim != robot.PROPRIO_SIZE:
+            raise ValueError(
+                f"ACTSpec.state_dim must be envs.robot.PROPRIO_SIZE={robot.PROPRIO_SIZE} with "
+                f"proprio 'robot', got {self.state_dim}"
+            )
+
+    @property
+    def qpos_dim(self) -> int:
+        """Width of the qpos the deployed policy takes (the full recorded robot qpos for
+        "robot"; the state itself for "qpos")."""
+        return robot.RECORDED_QPOS if self.proprio == "robot" else self.state_dim
 
     def to_json(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -8,7 +8,12 @@ is built under a temporary name and renamed into place when complete, so an inte
 never read.
 
 Layout: `features.npy` (N, n_cam, h, w, C) float16 over all frames of all episodes in order, and
-`meta.json` (the key's parts, episode file names and lengths).
+`meta.json` (the key's parts, episode file names and lengths, and the episodes left out).
+
+With `skip_corrupt`, an episode whose images cannot be read (a bit-flipped chunk passes the
+metadata checks of `load_dataset(images=False)` and only fails here) is left out of the cache
+and named in `FeatureCache.skipped`, instead of failing the build; `cached_episodes` gives the
+episodes that the cache's rows belong to.
 """
 
 from __future__ import annotations
@@ -27,8 +32,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from skills.data.dataset import dataset_fingerprint
-from skills.data.episodes import EpisodeFormatError, read_episode
+from skills.data.dataset import Dataset, dataset_fingerprint
+from skills.data.episodes import EpisodeData, EpisodeFormatError, read_episode
 
 CACHE_VERSION = 1
 
@@ -67,6 +72,7 @@ class FeatureCache:
       lengths: frames per episode, in episode order.
       episode_names: their file names.
       meta: the key's parts.
+      skipped: (file name, reason) of unreadable episodes left out of the rows.
     """
 
     path: Path
@@ -74,6 +80,7 @@ class FeatureCache:
     lengths: tuple[int, ...]
     episode_names: tuple[str, ...]
     meta: dict[str, Any]
+    skipped: tuple[tuple[str, str], ...] = ()
 
     @property
     def offsets(self) -> np.ndarray:
@@ -113,7 +120,10 @@ def _open(path: Path, parts: dict[str, Any]) -> FeatureCache | None:
     feats = np.load(path / "features.npy", mmap_mode="r")
     if feats.shape[0] != sum(meta["lengths"]):
         return None
-    return FeatureCache(path, feats, tuple(meta["lengths"]), tuple(meta["episodes"]), meta["key"])
+    skipped = tuple((str(n), str(r)) for n, r in meta.get("skipped", ()))
+    return FeatureCache(
+        path, feats, tuple(meta["lengths"]), tuple(meta["episodes"]), meta["key"], skipped
+    )
 
 
 def build_feature_cache(
@@ -127,6 +137,7 @@ def build_feature_cache(
     cache_root: str | os.PathLike,
     batch_size: int = 32,
     progress: Callable[[int, int], None] | None = None,
+    skip_corrupt: bool = False,
 ) -> tuple[FeatureCache, bool]:
     """Load the cache for these episodes and backbone, building it if absent.
 
@@ -141,9 +152,14 @@ def build_feature_cache(
       batch_size: frames per backbone call (the last batch is padded: one compile per camera
         image size).
       progress: called with (frames done, total) while building.
+      skip_corrupt: leave episodes whose images cannot be read out of the cache (named in its
+        `skipped`) instead of raising.
 
     Returns:
       (cache, built): `built` is False when an existing entry was reused.
+
+    Raises:
+      EpisodeFormatError: an unreadable episode (naming its file), unless `skip_corrupt`.
     """
     paths = [Path(p) for p in episode_files]
     name, parts = cache_key(encoder_cfg, fingerprint, dataset_fingerprint(paths), cameras)
@@ -160,6 +176,8 @@ def build_feature_cache(
             raise EpisodeFormatError(f"{p}: has no camera(s) {missing} (cameras asked: {cameras})")
         episodes_meta.append((p, ep.length))
     total = sum(n for _, n in episodes_meta)
+    kept: list[tuple[Path, int]] = []
+    skipped: list[tuple[str, str]] = []
     h, w = encoder.grid
     c = encoder.feature_dim
     tmp = Path(cache_root) / f".{name}.tmp-{os.getpid()}"
@@ -173,7 +191,14 @@ def build_feature_cache(
         fn = jitted_feature_fn(encoder)
         row = 0
         for p, n in episodes_meta:
-            ep = read_episode(p)
+            try:
+                ep = read_episode(p)
+            except EpisodeFormatError as e:
+                if not skip_corrupt:
+                    raise
+                skipped.append((p.name, str(e)))
+                continue
+            kept.append((p, n))
             for ci, cam in enumerate(cameras):
                 imgs = ep.images[cam]
                 for s in range(0, n, batch_size):
@@ -188,13 +213,25 @@ def build_feature_cache(
                         progress(row * len(cameras) + ci * n + s + m, total * len(cameras))
             row += n
         out.flush()
+        if row < total:  # episodes were left out: keep only the rows written
+            if row == 0:
+                raise EpisodeFormatError(f"no episode's images could be read: {skipped}")
+            kept_rows = np.lib.format.open_memmap(
+                tmp / "kept.npy", mode="w+", dtype=np.float16, shape=(row, *out.shape[1:])
+            )
+            for s in range(0, row, 1024):
+                kept_rows[s : s + 1024] = out[s : min(s + 1024, row)]
+            kept_rows.flush()
+            del kept_rows
+            os.replace(tmp / "kept.npy", tmp / "features.npy")
         del out
         meta = {
             "key": parts,
-            "episodes": [p.name for p, _ in episodes_meta],
-            "lengths": [n for _, n in episodes_meta],
+            "episodes": [p.name for p, _ in kept],
+            "lengths": [n for _, n in kept],
             "grid": [h, w],
             "feature_dim": c,
+            "skipped": skipped,
         }
         (tmp / "meta.json").write_text(json.dumps(meta, indent=1))
         try:
@@ -208,6 +245,19 @@ def build_feature_cache(
     if cache is None:
         raise RuntimeError(f"feature cache {final} is incomplete right after building it")
     return cache, True
+
+
+def cached_episodes(dataset: Dataset, cache: FeatureCache) -> list[EpisodeData]:
+    """The dataset's episodes whose frames the cache's rows hold, in row order.
+
+    Raises:
+      ValueError: the cache names an episode the dataset does not have (not this dataset's cache).
+    """
+    by_name = {p.name: e for p, e in zip(dataset.paths, dataset.episodes, strict=True)}
+    missing = [n for n in cache.episode_names if n not in by_name]
+    if missing:
+        raise ValueError(f"feature cache {cache.path} holds episodes {missing} not in the dataset")
+    return [by_name[n] for n in cache.episode_names]
 
 
 def _camera_names(path: Path) -> tuple[str, ...]:

@@ -1,11 +1,16 @@
 """The deployed skill policy: `policy(obs, texts) -> (action chunk, end prob)` in one jitted call.
 
-One compiled function runs the whole step: uint8 camera images -> resize -> frozen backbone ->
-cross-attention map -> ACT (latent 0, no dropout) -> denormalised action chunk and end
-probabilities. Text embeddings are computed once per distinct text (`Backbone.text_embeddings`)
-and enter the call as an array, so changing the task text never recompiles. `SkillRunner` adds
-the deployment loop: executing `n_action_steps` of each chunk (or temporal ensembling) and the
-sliding-window end detector.
+One compiled function runs the whole step: uint8 camera images and the robot's full recorded
+qpos -> resize -> frozen backbone -> cross-attention map; qpos -> the policy state of the spec's
+`proprio` (`skills.data.proprio`: for our robot, no world position or yaw) -> ACT (latent 0, no
+dropout) -> denormalised action chunk and end probabilities. Text embeddings are computed once
+per distinct text (`Backbone.text_embeddings`) and enter the call as an array, so changing the
+task text never recompiles. `SkillRunner` adds the deployment loop (`runtime.skill.ChunkExecutor`:
+temporal ensembling by default, and the end rule fed once per prediction).
+
+Rate: one action per recorded frame. A policy acts at its training data's frame rate
+(`SkillPolicy.fps`, from the checkpoint): call `SkillRunner.step` once per frame period and hold
+each action for `runtime.skill.hold_steps(policy.fps, control_hz)` control steps.
 """
 
 from __future__ import annotations
@@ -19,13 +24,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from runtime.skill import ChunkExecutor
+from runtime.skill import ChunkExecutor, hold_steps
 from skills.act.backbone import Backbone, backbone_from_meta
 from skills.act.checkpoint import CheckpointError, check_params_match, load_checkpoint
 from skills.act.config import ACTConfig, ACTSpec
 from skills.act.features import make_feature_fn
 from skills.act.model import PolicyInputs, init_act, make_act
 from skills.data.normalize import NormStats
+from skills.data.proprio import state_from_qpos
 from skills.types import Params
 
 
@@ -35,7 +41,8 @@ class SkillObservation:
 
     Attributes:
       images: camera name -> (H, W, 3) uint8 RGB (at least the policy's cameras).
-      qpos: (nq,) joint positions.
+      qpos: (nq,) the robot's full qpos as recorded (27 for our robot: root 7, legs 12, arm 6,
+        fingers 2); the policy derives its state from it (`ACTSpec.proprio`).
     """
 
     images: Mapping[str, np.ndarray]
@@ -59,12 +66,18 @@ class SkillObservation:
 
 
 def make_infer_fn(
-    model: Any, backbone: Backbone, norm_stats: Mapping[str, NormStats], cfg: ACTConfig
+    model: Any,
+    backbone: Backbone,
+    norm_stats: Mapping[str, NormStats],
+    cfg: ACTConfig,
+    *,
+    proprio: str,
 ):
     """Pure `(params, enc_params, images, qpos, text_emb) -> (actions (k, A), end_prob (k,))`.
 
     `images` is a tuple of (H, W, 3) uint8 arrays in `cfg.cameras` order; cameras of one size go
-    through the backbone as one batch. `text_emb` is (n_texts, D) or None.
+    through the backbone as one batch. `qpos` is the full recorded qpos; the state is
+    `skills.data.proprio.state_from_qpos(qpos, proprio)`. `text_emb` is (n_texts, D) or None.
     """
     feature_fn = make_feature_fn(backbone.encoder)
     s_mean, s_std = jnp.asarray(norm_stats["state"].mean), jnp.asarray(norm_stats["state"].std)
@@ -77,7 +90,8 @@ def make_infer_fn(
         else:
             feats = jnp.concatenate([feature_fn(enc_params, im[None]) for im in images])
         feats = feats.astype(jnp.float16)  # as stored in the training feature cache
-        state = (qpos.astype(jnp.float32) - s_mean) / s_std
+        state = state_from_qpos(qpos.astype(jnp.float32), proprio)
+        state = (state - s_mean) / s_std
         inputs = PolicyInputs(
             state=state[None],
             features=feats[None],
@@ -101,6 +115,8 @@ class SkillPolicy:
       backbone: the frozen backbone the policy was trained with.
       max_traces: if set, fail (chex) when the jitted step is traced more than this (catches
         recompiles in deployment and tests).
+      fps: frame rate of the training data, the rate the policy acts at (None: unknown, a
+        checkpoint from before it was recorded).
     """
 
     def __init__(
@@ -112,8 +128,12 @@ class SkillPolicy:
         norm_stats: Mapping[str, NormStats],
         backbone: Backbone,
         max_traces: int | None = None,
+        fps: float | None = None,
     ):
+        if fps is not None and not fps > 0:
+            raise ValueError(f"SkillPolicy: fps must be > 0 or None, got {fps}")
         self.cfg, self.spec, self.params, self.backbone = act_cfg, spec, params, backbone
+        self.fps = None if fps is None else float(fps)
         self.norm_stats = dict(norm_stats)
         self.model = make_act(act_cfg, spec)
         check_params_match(
@@ -129,7 +149,7 @@ class SkillPolicy:
                 f"backbone gives ({backbone.encoder.feature_dim}, {backbone.encoder.grid}) features,"
                 f" the policy was built for ({spec.feature_dim}, {spec.grid})"
             )
-        fn = make_infer_fn(self.model, backbone, self.norm_stats, act_cfg)
+        fn = make_infer_fn(self.model, backbone, self.norm_stats, act_cfg, proprio=spec.proprio)
         if max_traces is not None:
             import chex
 
@@ -169,8 +189,11 @@ class SkillPolicy:
         if missing:
             raise ValueError(f"observation lacks camera(s) {missing}; has {sorted(obs.images)}")
         qpos = np.asarray(obs.qpos, np.float32)
-        if qpos.shape != (self.spec.state_dim,):
-            raise ValueError(f"qpos has shape {qpos.shape}, expected ({self.spec.state_dim},)")
+        if qpos.shape != (self.spec.qpos_dim,):
+            raise ValueError(
+                f"qpos has shape {qpos.shape}, expected ({self.spec.qpos_dim},) (the full "
+                f"recorded qpos; proprio {self.spec.proprio!r})"
+            )
         images = tuple(np.asarray(obs.images[c], np.uint8) for c in self.cfg.cameras)
         actions, end = self._infer(
             self.params, self.backbone.params, images, qpos, self._texts(texts)
@@ -209,25 +232,36 @@ def load_policy(
         norm_stats=ckpt.norm_stats,
         backbone=backbone,
         max_traces=max_traces,
+        fps=ckpt.fps,
     )
 
 
 class SkillRunner:
-    """The deployment loop of one skill: one action per control step, and when to stop.
+    """The deployment loop of one skill: one action per policy step, and when to stop.
 
-    Without ensembling, a chunk is predicted every `n_action_steps` steps and executed in order;
-    with `temporal_ensemble_coeff`, a chunk is predicted every step and overlapping predictions
-    are averaged. Each step's end probability (from the executing chunk, or ensembled) feeds the
-    sliding-window `EndDetector`.
+    A policy step is one frame period of the training data (`fps`; hold each action for
+    `hold_steps(control_hz)` control steps). With `temporal_ensemble_coeff` (the default), a
+    chunk is predicted every step and overlapping predictions are averaged; without, a chunk is
+    predicted every `n_action_steps` steps and executed in order. Each step's end probability
+    (ensembled, or from the executing chunk) feeds the sliding-window `EndDetector` once.
     """
 
     def __init__(self, policy: SkillPolicy, texts: Sequence[str] | str = ()):
         self.policy, self.texts = policy, texts
         self.executor = ChunkExecutor(policy.cfg.chunk_spec())
 
+    @property
+    def fps(self) -> float | None:
+        """Policy steps per second (the training data's frame rate)."""
+        return getattr(self.policy, "fps", None)
+
+    def hold_steps(self, control_hz: float) -> int:
+        """Control steps each action is held for (`runtime.skill.hold_steps`)."""
+        return hold_steps(self.fps, control_hz)
+
     def reset(self):
         self.executor.reset()
 
     def step(self, obs: SkillObservation | Mapping[str, Any]) -> tuple[np.ndarray, float, bool]:
-        """(action (A,), end probability, stop) for this control step."""
+        """(action (A,), end probability, stop) for this policy step."""
         return self.executor.step(lambda: self.policy(obs, self.texts))

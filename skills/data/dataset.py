@@ -7,7 +7,7 @@ import hashlib
 import os
 import re
 import warnings
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 from skills.data.episodes import EpisodeData, EpisodeFormatError, read_episode
@@ -47,6 +47,11 @@ class Dataset:
     def cameras(self) -> tuple[str, ...]:
         return self.episodes[0].cameras
 
+    @property
+    def fps(self) -> float:
+        """The one frame rate of every episode (`recording_fps`)."""
+        return recording_fps(self.episodes, self.paths)
+
 
 def load_dataset(
     data_dir: str | os.PathLike, *, skip_corrupt: bool = False, images: bool = True
@@ -84,6 +89,33 @@ def load_dataset(
     if not episodes:
         raise EpisodeFormatError(f"no readable episodes in {data_dir}")
     return Dataset(tuple(episodes), tuple(paths), tuple(bad))
+
+
+def recording_fps(
+    episodes: Sequence[EpisodeData], paths: Sequence[str | os.PathLike] | None = None
+) -> float:
+    """The frame rate [Hz] all `episodes` were recorded at: one action per frame, so the policy
+    trained on them acts at this rate.
+
+    Raises:
+      ValueError: no episodes, or episodes of different rates (naming a file of each rate).
+    """
+    if not episodes:
+        raise ValueError("recording_fps: no episodes")
+    names = (
+        [str(p) for p in paths]
+        if paths is not None
+        else [f"episode {i}" for i in range(len(episodes))]
+    )
+    by_rate: dict[float, str] = {}
+    for name, e in zip(names, episodes, strict=True):
+        by_rate.setdefault(float(e.fps), name)
+    if len(by_rate) > 1:
+        seen = ", ".join(f"{fps:g} Hz ({name})" for fps, name in sorted(by_rate.items()))
+        raise ValueError(
+            f"episodes are recorded at different rates: {seen}; one policy acts at one rate"
+        )
+    return next(iter(by_rate))
 
 
 def dataset_fingerprint(paths: Iterable[str | os.PathLike]) -> str:

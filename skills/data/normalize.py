@@ -8,6 +8,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from skills.data.episodes import EpisodeData
+from skills.data.proprio import episode_state
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -74,9 +75,19 @@ def compute_norm_stats(arrays: Sequence[np.ndarray], *, min_std: float = 1e-2) -
     return NormStats(mean=x.mean(0), std=np.maximum(x.std(0), min_std), min=x.min(0), max=x.max(0))
 
 
-def dataset_norm_stats(episodes: Sequence[EpisodeData], *, min_std: float = 1e-2) -> dict:
-    """{"state": NormStats of qpos, "action": NormStats of action} over `episodes`."""
+def dataset_norm_stats(
+    episodes: Sequence[EpisodeData], *, proprio: str, min_std: float = 1e-2
+) -> dict:
+    """{"state": NormStats of the policy state, "action": NormStats of action} over `episodes`.
+
+    Args:
+      episodes: the training episodes.
+      proprio: how the state comes from qpos (`skills.data.proprio`, the spec's `proprio`).
+      min_std: floor on the standard deviation.
+    """
     return {
-        "state": compute_norm_stats([e.qpos for e in episodes], min_std=min_std),
+        "state": compute_norm_stats(
+            [episode_state(e.qpos, proprio) for e in episodes], min_std=min_std
+        ),
         "action": compute_norm_stats([e.action for e in episodes], min_std=min_std),
     }

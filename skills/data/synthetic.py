@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from envs import robot
 from skills.data.episodes import CAMERAS, EpisodeData, write_episode
 
 _SYNTH_OBJECTS = (("red ball", (230, 40, 40)), ("blue box", (40, 60, 230)))
@@ -20,7 +21,7 @@ def make_synthetic_episode(
     length: int = 40,
     image_hw: tuple[int, int] = (32, 32),
     cameras: Sequence[str] = CAMERAS,
-    nq: int = 6,
+    fps: float = 25.0,
 ) -> EpisodeData:
     """A toy 'reach the object' demo that an image-conditioned policy can learn.
 
@@ -28,14 +29,16 @@ def make_synthetic_episode(
     is a WBC command whose EE target is the object position and whose twist is the remaining offset;
     the gripper closes over the last quarter. The object's position is visible only in the images
     (the head camera sees it at its position, the wrist camera sees the remaining offset), so the
-    policy must use them.
+    policy must use them. qpos has our robot's recorded layout (`envs.robot.RECORDED_QPOS`: root,
+    legs, arm, fingers), so training on it runs the robot's proprio path; the root stands at a
+    random world position and yaw per episode, which the policy state must not see.
 
     Args:
       seed: picks the object, its position and the start pose.
       length: T.
       image_hw: (H, W) of every camera.
       cameras: camera names.
-      nq: qpos size (the first 2 dims are the arm's planar position).
+      fps: the recorded frame rate (collect_demos' default).
 
     Returns:
       The episode (command == action).
@@ -47,11 +50,20 @@ def make_synthetic_episode(
     start = rng.uniform(-0.3, 0.3, size=2)
     s = np.linspace(0.0, 1.0, length)[:, None]
     pos = start + (target - start) * (3 * s**2 - 2 * s**3)  # (T, 2) smooth reach
-    qpos = np.concatenate([pos, np.zeros((length, nq - 2))], 1)
-    qpos[:, 2:] = 0.1 * np.sin(np.arange(length)[:, None] * 0.1 + np.arange(nq - 2))
-    qvel = np.gradient(qpos, axis=0)
     remaining = target - pos  # (T, 2)
     gripper = (s[:, 0] > 0.75).astype(np.float32)
+    yaw = rng.uniform(-np.pi, np.pi)
+    root = np.concatenate([rng.uniform(-2, 2, 2), [robot.STANDING_HEIGHT],
+                           [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]])  # fmt: skip
+    n_legs, n_arm = len(robot.LEG_JOINTS), len(robot.ARM_JOINTS)
+    wiggle = 0.1 * np.sin(np.arange(length)[:, None] * 0.1 + np.arange(n_legs + n_arm - 2))
+    joints = np.array(robot.DEFAULT_LEG_POS + robot.DEFAULT_ARM_POS[2:]) + wiggle
+    fingers = robot.GRIPPER_OPEN * (1.0 - gripper)[:, None].repeat(len(robot.FINGER_JOINTS), 1)
+    # legs, then the arm's waist / shoulder carrying the planar position, the rest of the arm
+    qpos = np.concatenate(
+        [root[None].repeat(length, 0), joints[:, :n_legs], pos, joints[:, n_legs:], fingers], 1
+    )  # (T, RECORDED_QPOS)
+    qvel = np.concatenate([np.zeros((length, 6)), np.gradient(qpos[:, 7:], axis=0)], 1)
     action = np.concatenate(
         [
             remaining,
@@ -82,7 +94,7 @@ def make_synthetic_episode(
         task_texts=(name,),
         task="reach",
         seed=seed,
-        fps=50.0,
+        fps=fps,
     )
 
 

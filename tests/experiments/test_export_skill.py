@@ -9,11 +9,13 @@ import numpy as np
 import pytest
 
 import runtime
+from envs import robot
 from experiments import export_skill
 from runtime.skill import ArtifactSkill
+from skills.act.arrays import data_spec
 from skills.act.backbone import load_backbone
 from skills.act.checkpoint import CheckpointWriter, make_meta
-from skills.act.config import ACTConfig, ACTSpec
+from skills.act.config import ACTConfig
 from skills.act.model import init_act, make_act
 from skills.act.policy import load_policy
 from skills.data.episodes import read_episode
@@ -30,18 +32,17 @@ def _run_folder(root):
     enc_cfg = EncoderConfig.smoke("clip")
     backbone = load_backbone(enc_cfg)
     act = ACTConfig.smoke(chunk_size=4, n_action_steps=2)
-    spec = ACTSpec(
-        state_dim=episodes[0].qpos.shape[1],
-        action_dim=episodes[0].action.shape[1],
+    spec = data_spec(
+        episodes,
         feature_dim=backbone.encoder.feature_dim,
         grid=backbone.encoder.grid,
         text_dim=backbone.text_encoder.embed_dim,
     )
+    assert spec.proprio == "robot"
     params = init_act(make_act(act, spec), jax.random.key(0))
     run = root / "run"
-    meta = make_meta(
-        act, spec, backbone.encoder_json(), backbone.info(), dataset_norm_stats(episodes)
-    )
+    stats = dataset_norm_stats(episodes, proprio=spec.proprio)
+    meta = make_meta(act, spec, backbone.encoder_json(), backbone.info(), stats, fps=25.0)
     writer = CheckpointWriter(run / "checkpoints", meta)
     writer.save(5, params, {})
     writer.close()
@@ -63,7 +64,9 @@ def test_cli_exports_a_loadable_skill(tmp_path, capsys):
     ep = episodes[1]
     obs = {c: ep.images[c][4] for c in ep.cameras}
     want, want_end = policy({"images": obs, "qpos": ep.qpos[4]}, ["red ball"])
-    got, got_end = ArtifactSkill(art, "red ball").predict(obs, ep.qpos[4])
+    skill = ArtifactSkill(art, "red ball")
+    assert (skill.proprio_kind, skill.fps, skill.hold_steps(50.0)) == ("robot", 25.0, 2)
+    got, got_end = skill.predict(obs, robot.proprio_from_qpos(ep.qpos[4]))
     np.testing.assert_allclose(got, want, atol=1e-5, rtol=1e-5)
     np.testing.assert_allclose(got_end, want_end, atol=1e-5, rtol=1e-5)
 

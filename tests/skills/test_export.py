@@ -4,16 +4,21 @@ training-time `SkillPolicy` on every frame of a recorded episode, through the de
 
 from __future__ import annotations
 
+import json
+
 import jax
 import numpy as np
 import pytest
 
 import runtime
-from runtime.skill import ArtifactSkill
+from envs import robot
+from runtime.robot_io import RobotState
+from runtime.skill import SKILL_FILE, ArtifactSkill
 from runtime.tokenizer import VOCAB_FILE
 from skills import export as sx
+from skills.act.arrays import data_spec
 from skills.act.backbone import load_backbone
-from skills.act.config import ACTConfig, ACTSpec
+from skills.act.config import ACTConfig
 from skills.act.model import init_act, make_act
 from skills.act.policy import SkillPolicy, SkillRunner
 from skills.data.episodes import read_episode
@@ -27,10 +32,8 @@ PARITY = 1e-5
 def make_policy(episodes, act_cfg: ACTConfig, seed: int = 0) -> SkillPolicy:
     """A random-init CLIP-ACT policy on the smoke CLIP backbone, normalised on `episodes`."""
     backbone = load_backbone(EncoderConfig.smoke("clip"))
-    ep = episodes[0]
-    spec = ACTSpec(
-        state_dim=ep.qpos.shape[1],
-        action_dim=ep.action.shape[1],
+    spec = data_spec(
+        episodes,
         feature_dim=backbone.encoder.feature_dim,
         grid=backbone.encoder.grid,
         text_dim=backbone.text_encoder.embed_dim,
@@ -40,8 +43,9 @@ def make_policy(episodes, act_cfg: ACTConfig, seed: int = 0) -> SkillPolicy:
         act_cfg=act_cfg,
         spec=spec,
         params=params,
-        norm_stats=dataset_norm_stats(episodes),
+        norm_stats=dataset_norm_stats(episodes, proprio=spec.proprio),
         backbone=backbone,
+        fps=episodes[0].fps,
     )
 
 
@@ -60,13 +64,23 @@ def _obs(ep, t):
     return {c: ep.images[c][t] for c in ep.cameras}
 
 
+def _state(qpos) -> RobotState:
+    """What a driver reports at this recorded qpos (robot_io order: legs, then arm)."""
+    z = np.zeros(18)
+    return RobotState(
+        joint_pos=qpos[7:25], joint_vel=z, joint_tau=z, gripper_pos=float(qpos[25]),
+        base_quat=qpos[3:7], base_gyro=np.zeros(3), base_acc=np.zeros(3),
+        foot_contact=np.ones(4, bool), stamp=0.0, tick=0, base_pos=qpos[:3],
+    )  # fmt: skip
+
+
 def test_loaded_artifact_matches_skill_policy_on_every_frame(exported):
     policy, episodes, art, _ = exported
     skill = ArtifactSkill(art, ["blue box"])
     ep = episodes[1]  # not the episode of the golden frames
     for t in range(ep.length):
         want_a, want_e = policy({"images": _obs(ep, t), "qpos": ep.qpos[t]}, ["blue box"])
-        got_a, got_e = skill.predict(_obs(ep, t), ep.qpos[t])
+        got_a, got_e = skill.predict(_obs(ep, t), skill.proprio(_state(ep.qpos[t])))
         np.testing.assert_allclose(got_a, want_a, atol=PARITY, rtol=PARITY, err_msg=f"t={t}")
         np.testing.assert_allclose(got_e, want_e, atol=PARITY, rtol=PARITY, err_msg=f"t={t}")
 
@@ -79,7 +93,7 @@ def test_symbolic_batch_equals_per_frame(exported):
     out = art(
         {
             **{f"image/{c}": ep.images[c][t].astype(np.float32) / 255.0 for c in ep.cameras},
-            "proprio": ep.qpos[t].astype(np.float32),
+            "proprio": robot.proprio_from_qpos(ep.qpos[t]).astype(np.float32),
             "text_emb": np.repeat(emb, len(t), 0).astype(np.float32),
         }
     )
@@ -97,7 +111,7 @@ def test_deploy_runner_matches_skill_runner(exported):
     theirs = SkillRunner(policy, "red ball")
     ep = episodes[0]
     for t in range(ep.length):
-        a, e, s = ours.step(_obs(ep, t), ep.qpos[t])
+        a, e, s = ours.step(_obs(ep, t), ours.proprio(_state(ep.qpos[t])))
         wa, we, ws = theirs.step({"images": _obs(ep, t), "qpos": ep.qpos[t]})
         np.testing.assert_allclose(a, wa, atol=PARITY, rtol=PARITY)
         assert e == pytest.approx(we, abs=PARITY) and s == ws
@@ -139,10 +153,18 @@ def test_manifest_describes_the_skill(exported):
     params = {t.name for t in m.functions["chunk"].params}
     assert "norm/state_mean" in params and any(p.startswith("image/visual/") for p in params)
     assert not any(p.startswith("image/text/") for p in params)  # the text tower is its own fn
+    assert policy.spec.proprio == "robot" and policy.spec.state_dim == robot.PROPRIO_SIZE
+    info = json.loads((art.directory / SKILL_FILE).read_text())
+    assert info == {"proprio": "robot", "qpos_dim": 27, "state_dim": 22, "fps": 25.0}
+    assert SKILL_FILE in m.files and ArtifactSkill(art).fps == 25.0
     gold = np.load(art.directory / "chunk.golden.npz")
-    assert gold["in/proprio"].shape[0] == 3 and m.build.config_hash == runtime.artifact.config_hash(
-        sx.skill_config(policy)
+    np.testing.assert_allclose(
+        gold["in/proprio"], robot.proprio_from_qpos(episodes[0].qpos[[0, 7, 15]]), atol=1e-6
     )
+    assert gold["in/proprio"].shape == (
+        3,
+        22,
+    ) and m.build.config_hash == runtime.artifact.config_hash(sx.skill_config(policy))
 
 
 def test_golden_pairs_are_the_training_time_policy(exported):

@@ -26,7 +26,8 @@ def test_config_validation():
     with pytest.raises(ValueError, match="n_action_steps"):
         ACTConfig(chunk_size=10, n_action_steps=11)
     with pytest.raises(ValueError, match="n_action_steps=1"):
-        ACTConfig(temporal_ensemble_coeff=0.01)
+        ACTConfig(n_action_steps=5)  # ensembling is the default: it queries every step
+    assert ACTConfig(n_action_steps=5, temporal_ensemble_coeff=None).chunk_spec().action_steps == 5
     with pytest.raises(ValueError, match="duplicate cameras"):
         ACTConfig(cameras=("head", "head"))
     with pytest.raises(ValueError, match="end_tau"):

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from skills.act import checkpoint as ckpt_lib
-from skills.act.arrays import episode_texts, make_train_arrays, split_episodes
+from skills.act.arrays import data_spec, episode_texts, make_train_arrays, split_episodes
 from skills.act.backbone import load_backbone
 from skills.act.config import ACTConfig, ACTSpec
 from skills.act.features import build_feature_cache, cache_key
@@ -93,16 +93,21 @@ def test_overfit_and_checkpoint_round_trip(smoke_run, tmp_path):
         ds.paths, cameras=("head", "wrist"), cache_root=tmp_path / "cache"
     )
     act_cfg = cfg.act_config  # the smoke policy: its train step is already compiled
-    spec = ACTSpec(state_dim=6, action_dim=11, feature_dim=32, grid=(4, 4), text_dim=32)
-    stats = dataset_norm_stats(episodes)
+    spec = ACTSpec(
+        state_dim=22, action_dim=11, feature_dim=32, grid=(4, 4), text_dim=32, proprio="robot"
+    )
+    assert data_spec(episodes, feature_dim=32, grid=(4, 4), text_dim=32) == spec
+    stats = dataset_norm_stats(episodes, proprio="robot")
     text = np.stack([backbone.text_embeddings(t) for t in episode_texts(episodes, 1)])
-    arrays = make_train_arrays(episodes, cache.features, stats, text)
+    arrays = make_train_arrays(episodes, cache.features, stats, text, proprio="robot")
     model = make_act(act_cfg, spec)
     params = init_act(model, jax.random.key(0))
     train_cfg = dataclasses.replace(
         TrainConfig.smoke(), steps=500, log_every=50, val_every=250, ckpt_every=250
     )
-    meta = ckpt_lib.make_meta(act_cfg, spec, backbone.encoder_json(), backbone.info(), stats)
+    meta = ckpt_lib.make_meta(
+        act_cfg, spec, backbone.encoder_json(), backbone.info(), stats, fps=ds.fps
+    )
     run = tmp_path / "run"
     run.mkdir()
     state, rows = fit(
@@ -125,7 +130,7 @@ def test_overfit_and_checkpoint_round_trip(smoke_run, tmp_path):
 
     # Round trip: params, configs, stats and optimizer state come back exactly.
     back = ckpt_lib.load_checkpoint(run)
-    assert back.step == 500 and back.act == act_cfg and back.spec == spec
+    assert back.step == 500 and back.act == act_cfg and back.spec == spec and back.fps == 25.0
     assert back.backbone == backbone.info() and back.encoder == backbone.encoder_json()
     for k in ("state", "action"):
         np.testing.assert_array_equal(back.norm_stats[k].std, stats[k].std)
@@ -162,7 +167,9 @@ def test_resume(smoke_run, tmp_path, train_skill):
     more = dataclasses.replace(
         cfg, resume=run, train=dataclasses.replace(cfg.train, steps=cfg.train.steps + 20)
     )
-    spec = ACTSpec(state_dim=6, action_dim=11, feature_dim=32, grid=(4, 4), text_dim=32)
+    spec = ACTSpec(
+        state_dim=22, action_dim=11, feature_dim=32, grid=(4, 4), text_dim=32, proprio="robot"
+    )
     step, evaluate = compiled_steps(cfg.act_config, spec, _optimizer_key(cfg.train), True)
     compiled = step._cache_size(), evaluate._cache_size()
     out = train_skill.main(more)

@@ -22,5 +22,5 @@ def test_norm_stats(make_episode):
     assert np.allclose(s.normalize(x)[:, 1], 0.0)
     back = NormStats.from_json(json.loads(json.dumps(s.to_json())))
     np.testing.assert_array_equal(back.std, s.std)
-    stats = dataset_norm_stats([make_episode(), make_episode(seed=1)])
+    stats = dataset_norm_stats([make_episode(), make_episode(seed=1)], proprio="qpos")
     assert stats["state"].dim == 5 and stats["action"].dim == 11

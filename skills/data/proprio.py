@@ -1,0 +1,57 @@
+"""Proprioception: what the skill policy reads of an episode's recorded qpos.
+
+Two kinds, recorded in the policy's data spec (`skills.act.config.ACTSpec.proprio`):
+
+- "robot": our robot's recorded qpos (27: root 7, legs 12, arm 6, fingers 2, as
+  `wbc.teleop.rollout` records it) through `envs.robot.proprio_from_qpos`: gravity in the trunk
+  frame, joint angles and the gripper opening. The free joint's world position and yaw never
+  reach the policy: a real robot does not know them, and a policy that reads them learns where
+  in the scene it stood during the demos instead of what it sees.
+- "qpos": the recorded vector as is, for data of other robots (LeRobot datasets) whose layout
+  we do not know; checkpoints from before the spec had the field were trained this way.
+
+`proprio_kind` picks "robot" for vectors of the robot's recorded size, so a run never has to be
+told; the same function then builds the state at training, in the exported artifact's golden
+inputs and at deployment (`runtime.skill.proprio_from_state` builds the same vector from a
+driver's `RobotState`).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+
+from envs import robot
+
+Proprio = Literal["qpos", "robot"]
+PROPRIO_KINDS: tuple[str, ...] = ("qpos", "robot")
+
+
+def proprio_kind(qpos_dim: int) -> Proprio:
+    """ "robot" for our robot's recorded qpos (`envs.robot.RECORDED_QPOS` wide), else "qpos"."""
+    return "robot" if int(qpos_dim) == robot.RECORDED_QPOS else "qpos"
+
+
+def check_kind(kind: str) -> None:
+    if kind not in PROPRIO_KINDS:
+        raise ValueError(f"proprio must be one of {PROPRIO_KINDS}, got {kind!r}")
+
+
+def state_dim(kind: str, qpos_dim: int) -> int:
+    """S, the policy's state size, for recorded qpos of width `qpos_dim`."""
+    check_kind(kind)
+    return robot.PROPRIO_SIZE if kind == "robot" else int(qpos_dim)
+
+
+def state_from_qpos(qpos, kind: str):
+    """The policy state (..., S) of recorded qpos (..., nq); numpy or jax, as the input."""
+    check_kind(kind)
+    if kind == "robot":
+        return robot.proprio_from_qpos(qpos)
+    return qpos
+
+
+def episode_state(qpos: np.ndarray, kind: str) -> np.ndarray:
+    """(T, S) float32 state of one episode's (T, nq) qpos."""
+    return np.asarray(state_from_qpos(np.asarray(qpos, np.float64), kind), np.float32)
