@@ -392,12 +392,17 @@ class Scene(abc.ABC):
         mujoco.mj_forward(model, data)
 
     def task_texts(self, variant: SceneVariant) -> tuple[str, ...]:
-        """Phrases for the skill's text encoder: the instruction and the target's label."""
+        """The skill's text arguments, exactly as the planner passes them at deploy: the object
+        words of the skill this scene trains (`skills.registry` text_args, in order), never the
+        instruction. One source for the texts recorded with demonstrations, their relabelling
+        (`skills.data.relabel`) and the deploy request (`skills.data.texts`). Default: the
+        target's label ("red cube"), the `object` of the pick skill.
+        """
         try:
             label = variant.obj(variant.target).label
         except KeyError:
             label = variant.target.replace("_", " ")
-        return (variant.task_text, label)
+        return (label,)
 
     def scene_graph(self, variant: SceneVariant) -> dict[str, Any]:
         """JSON-able description: objects (label, shape, position), fixtures, relations, task."""

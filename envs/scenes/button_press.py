@@ -114,7 +114,7 @@ class ButtonPress(Scene):
         mujoco.mj_forward(model, data)
 
     def task_texts(self, variant):
-        return (variant.task_text, "door button", f"{variant.symbol} push plate")
+        return ("door button",)  # press_button(object=...), the house graph's name for it
 
     def fixtures(self, v: ButtonVariant):
         return [{"name": "button", "kind": "push_button", "position":

@@ -131,7 +131,7 @@ class DoorOpen(Scene):
         mujoco.mj_forward(model, data)
 
     def task_texts(self, variant):
-        return (variant.task_text, "door", "door handle")
+        return ("door",)  # open_door(object=...)
 
     def fixtures(self, v: DoorVariant):
         return [

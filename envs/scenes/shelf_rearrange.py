@@ -127,7 +127,7 @@ class ShelfRearrange(Scene):
         mujoco.mj_forward(model, data)
 
     def task_texts(self, v: ShelfVariant):
-        return (v.task_text, v.obj(v.target).label, f"{LEVEL_NAMES[v.dest]} shelf")
+        return (v.obj(v.target).label, f"{LEVEL_NAMES[v.dest]} shelf")  # place(object, receptacle)
 
     def fixtures(self, v: ShelfVariant):
         return [{"name": f"shelf_{LEVEL_NAMES[i]}", "kind": "shelf_level", "height": round(z, 3)}

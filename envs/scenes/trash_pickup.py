@@ -100,7 +100,7 @@ class TrashPickup(Scene):
         mujoco.mj_forward(model, data)
 
     def task_texts(self, v: TrashVariant):
-        return (v.task_text, v.obj(v.target).label, v.bin_kind)
+        return (v.obj(v.target).label, v.bin_kind)  # place(object=..., receptacle=...)
 
     def fixtures(self, v: TrashVariant):
         return [{"name": "bin", "kind": v.bin_kind, "receptacle": True,

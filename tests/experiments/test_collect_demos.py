@@ -9,9 +9,12 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
+from envs.scenes import make_scene  # noqa: E402
 from experiments.cli import ControllerArgs  # noqa: E402
 from experiments.collect_demos import CollectConfig, collect, main  # noqa: E402
 from skills.data.episodes import END_FRAMES, EpisodeFormatError, read_episode  # noqa: E402
+from skills.data.texts import skill_request  # noqa: E402
+from skills.registry import PICK  # noqa: E402
 from wbc.command import COMMAND_SIZE  # noqa: E402
 
 
@@ -42,7 +45,14 @@ def test_tiny_collection_writes_readable_episodes(collected):
         expected_end = np.zeros(T, np.uint8)
         expected_end[-END_FRAMES:] = 1
         np.testing.assert_array_equal(ep.end, expected_end)
-        assert ep.task_texts[0].startswith("pick up the")
+        # the planner's words for pick(object=...), as the deploy request passes them
+        scene = make_scene("tabletop_grasp")
+        v = scene.sample(i, "id")
+        assert (
+            ep.task_texts
+            == skill_request("tabletop_grasp", v).texts(PICK)
+            == (v.obj(v.target).label,)
+        )
         # The commanded gripper closes at some point (the expert grasps).
         assert ep.action[:, -1].max() == 1.0
 

@@ -211,9 +211,9 @@ def test_graph_names_are_the_scenes_id_words(house, graph):
         "door": ["door"],
         "button": ["door button"],
     }
-    texts = {  # the skills' own words: their scene's task texts
-        "shelf": " | ".join(make_scene("shelf_rearrange").task_texts(make_scene(
-            "shelf_rearrange").sample(0, "id"))),
+    shelf_v = make_scene("shelf_rearrange").sample(0, "id")
+    texts = {  # the skills' own words: their scene's task texts (and the shelf's instruction)
+        "shelf": " | ".join(make_scene("shelf_rearrange").task_texts(shelf_v) + (shelf_v.task_text,)),
         "door": " | ".join(make_scene("door_open").task_texts(make_scene("door_open").sample(0))),
         "button": " | ".join(make_scene("button_press").task_texts(
             make_scene("button_press").sample(0))),

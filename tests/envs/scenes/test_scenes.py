@@ -39,7 +39,8 @@ def test_scene_success_detector(name, split):
         scene.set_success_state(model, data, v)
         assert scene.success(model, data, v), "no success on the hand-made success state"
         json.dumps(scene.scene_graph(v))  # JSON-able
-        assert v.task_text in scene.task_texts(v)
+        texts = scene.task_texts(v)  # the planner's object words, each named in the instruction
+        assert texts and all(t and t in v.task_text for t in texts), (texts, v.task_text)
 
 
 @pytest.mark.parametrize("name", SCENES)
