@@ -32,3 +32,53 @@ def pytest_configure(config):
 def pytest_unconfigure(config):
     if _OWNED is not None and not hasattr(config, "workerinput"):  # the process that made it
         shutil.rmtree(_OWNED, ignore_errors=True)
+
+
+def _smoke_skill_run(root):
+    """A skill run folder as train_skill.py leaves it (config.json naming the data, a checkpoint),
+    with random-init params: export and deploy plumbing are under test, not training."""
+    import json
+
+    import jax
+    import pytest
+
+    from skills.act.arrays import data_spec
+    from skills.act.backbone import load_backbone
+    from skills.act.checkpoint import CheckpointWriter, make_meta
+    from skills.act.config import ACTConfig
+    from skills.act.model import init_act, make_act
+    from skills.data.episodes import read_episode
+    from skills.data.normalize import dataset_norm_stats
+    from skills.data.synthetic import write_synthetic_dataset
+    from skills.encoders import EncoderConfig
+
+    paths = write_synthetic_dataset(root / "data", n_episodes=2, length=12)
+    episodes = [read_episode(p) for p in paths]
+    backbone = load_backbone(EncoderConfig.smoke("clip"))
+    act = ACTConfig.smoke(chunk_size=4, n_action_steps=2)
+    spec = data_spec(
+        episodes,
+        feature_dim=backbone.encoder.feature_dim,
+        grid=backbone.encoder.grid,
+        text_dim=backbone.text_encoder.embed_dim,
+    )
+    if spec.proprio != "robot":
+        pytest.fail(f"synthetic episodes should have the robot's qpos layout, got {spec.proprio}")
+    params = init_act(make_act(act, spec), jax.random.key(0))
+    run = root / "run"
+    stats = dataset_norm_stats(episodes, proprio=spec.proprio)
+    meta = make_meta(act, spec, backbone.encoder_json(), backbone.info(), stats, fps=25.0)
+    writer = CheckpointWriter(run / "checkpoints", meta)
+    writer.save(5, params, {})
+    writer.close()
+    (run / "config.json").write_text(json.dumps({"data": str(root / "data")}))
+    return run, episodes
+
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def smoke_skill_run():
+    """`smoke_skill_run(folder) -> (run folder, episodes)`: a random-init smoke skill checkpoint."""
+    return _smoke_skill_run

@@ -17,7 +17,16 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from skills.interface import RobotInterface, Skill, SkillOutcome, SkillRequest, SkillSpec
+import numpy as np
+
+from skills.interface import (
+    RobotInterface,
+    Skill,
+    SkillOutcome,
+    SkillRequest,
+    SkillSpec,
+    Status,
+)
 
 MANIFEST = "manifest.json"
 
@@ -58,29 +67,67 @@ class MissingSkill:
 
 
 class ArtifactSkill:
-    """A learned skill whose artifact folder exists: validated with `runtime.load` at startup.
+    """A learned skill from its exported artifact (`runtime.skill.ArtifactSkill`), validated with
+    `runtime.load` at startup.
 
-    Running one needs the skill-export ABI (images, proprioception and text embedding in, action
-    chunk and end probability out), which no exporter in this tree writes yet; so a run stops with
-    `UnsupportedSkillArtifact` naming the folder instead of guessing the inputs.
+    A run sets the request's texts (the planner's object words, as at training), then, once per
+    policy step (the demonstrations' frame period, `hold_steps` control ticks): reads the robot's
+    cameras and state, steps the artifact's chunk executor (temporal ensembling and the end rule of
+    its manifest) and sends the action as a WBC command with the twist clipped to the WBC's
+    limits. It ends SUCCESS on the end signal, FAILURE on a missing text argument, camera or a
+    non-finite action, TIMEOUT after the time budget.
     """
 
-    def __init__(self, spec: SkillSpec, path: Path):
+    def __init__(self, spec: SkillSpec, path: Path, timeout_s: float = 60.0):
         import runtime
+        from runtime.skill import ArtifactSkill as Runner
 
-        self._spec, self.path = spec, path
+        self._spec, self.path, self.timeout_s = spec, path, timeout_s
         self.artifact = runtime.load(path)  # a bad artifact fails here, naming file and field
+        try:
+            self.runner = Runner(self.artifact)
+        except (ValueError, KeyError) as e:
+            raise UnsupportedSkillArtifact(
+                f"skill {spec.name!r}: artifact {path} loads but is not a skill artifact: {e}"
+            ) from e
 
     @property
     def spec(self) -> SkillSpec:
         return self._spec
 
     def run(self, robot: RobotInterface, request: SkillRequest) -> SkillOutcome:
-        fns = sorted(self.artifact.functions)
-        raise UnsupportedSkillArtifact(
-            f"skill {self._spec.name!r}: artifact {self.path} (functions {fns}) loads, but "
-            "deploy has no runner for the skill-export ABI yet"
-        )
+        from skills.learned import action_to_command
+        from wbc.command import CommandLimits
+
+        t0, steps, last_p = robot.time(), 0, float("nan")
+
+        def outcome(status: Status, reason: str) -> SkillOutcome:
+            return SkillOutcome(
+                status, reason, steps, robot.time() - t0, {"skill/end_prob": last_p}
+            )
+
+        try:
+            self.runner.set_texts(request.texts(self._spec))
+        except ValueError as e:
+            return outcome(Status.FAILURE, str(e))
+        timeout = request.timeout_s if request.timeout_s is not None else self.timeout_s
+        hold = self.runner.hold_steps(1.0 / robot.control_dt)
+        limits = CommandLimits()
+        while robot.time() - t0 < timeout:
+            obs = robot.observe()
+            try:
+                action, last_p, stop = self.runner.step(obs, self.runner.proprio(obs["state"]))
+            except ValueError as e:  # a camera the skill needs is not on this robot
+                return outcome(Status.FAILURE, str(e))
+            steps += 1
+            if not (np.all(np.isfinite(action)) and np.isfinite(last_p)):
+                return outcome(Status.FAILURE, "skill artifact returned a non-finite action")
+            if stop:
+                return outcome(Status.SUCCESS, "end signal")
+            robot.send(action_to_command(action, limits))
+            for _ in range(hold):
+                robot.step()
+        return outcome(Status.TIMEOUT, f"no end signal within {timeout:.1f} s")
 
 
 def learned_skill(spec: SkillSpec, artifacts: Path) -> Skill:

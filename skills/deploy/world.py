@@ -70,6 +70,7 @@ class WorldConfig:
       camera: the video's camera (deploy_track follows the trunk from above; head_cam, wrist_cam).
       video_fps: frames per second of the video (0 = no video).
       detector_hz: rate of the detector log.
+      skill_image_size: side of the learned skills' camera images (their demonstrations').
     """
 
     task: str = ""
@@ -84,6 +85,7 @@ class WorldConfig:
     camera: str = TRACK_CAMERA
     video_fps: float = 5.0
     detector_hz: float = 10.0
+    skill_image_size: int = 128
 
     def __post_init__(self):
         if self.task not in ("", *TASKS):
@@ -259,7 +261,7 @@ class World:
 
 def build_world(cfg: WorldConfig, out: Path) -> World:
     """The house of `cfg` with its robot (see the module docstring); artifacts go to `out`."""
-    from envs.render import ensure_headless_gl
+    from envs.render import CameraConfig, CameraRenderer, ensure_headless_gl
     from skills.planner.builder import export_scenes, from_layout
     from skills.planner.scene_graph import SceneGraph
 
@@ -296,11 +298,16 @@ def build_world(cfg: WorldConfig, out: Path) -> World:
     recorder = Recorder(scene, variant, sim.model, sim.data, sim.render, out, cfg,
                         safety.control_dt)  # fmt: skip
 
+    # The learned skills' cameras, rendered as the demonstrations were (`envs.render`: the same
+    # cameras, debug sites hidden) at the demonstrations' size; keys are the skills' camera names.
+    cameras = CameraRenderer(
+        sim.model,
+        CameraConfig(width=cfg.skill_image_size, height=cfg.skill_image_size, rate_hz=25.0),
+    )
+    closers.append(cameras.close)
+
     def images() -> dict[str, np.ndarray]:
-        return {
-            "head_rgb": sim.render(robot.HEAD_CAMERA),
-            "wrist_rgb": sim.render(robot.WRIST_CAMERA),
-        }
+        return cameras.render(sim.data)[0]
 
     rob = RuntimeRobot(
         driver, policy, safety, clock, lambda: base_pose(sim.model, sim.data),

@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import json
-
-import jax
 import numpy as np
 import pytest
 
@@ -12,46 +9,11 @@ import runtime
 from envs import robot
 from experiments import export_skill
 from runtime.skill import ArtifactSkill
-from skills.act.arrays import data_spec
-from skills.act.backbone import load_backbone
-from skills.act.checkpoint import CheckpointWriter, make_meta
-from skills.act.config import ACTConfig
-from skills.act.model import init_act, make_act
 from skills.act.policy import load_policy
-from skills.data.episodes import read_episode
-from skills.data.normalize import dataset_norm_stats
-from skills.data.synthetic import write_synthetic_dataset
-from skills.encoders import EncoderConfig
 
 
-def _run_folder(root):
-    """A run folder as train_skill.py leaves it (config.json naming the data, a checkpoint),
-    with random-init params: the CLI's plumbing is under test, not training."""
-    paths = write_synthetic_dataset(root / "data", n_episodes=2, length=12)
-    episodes = [read_episode(p) for p in paths]
-    enc_cfg = EncoderConfig.smoke("clip")
-    backbone = load_backbone(enc_cfg)
-    act = ACTConfig.smoke(chunk_size=4, n_action_steps=2)
-    spec = data_spec(
-        episodes,
-        feature_dim=backbone.encoder.feature_dim,
-        grid=backbone.encoder.grid,
-        text_dim=backbone.text_encoder.embed_dim,
-    )
-    assert spec.proprio == "robot"
-    params = init_act(make_act(act, spec), jax.random.key(0))
-    run = root / "run"
-    stats = dataset_norm_stats(episodes, proprio=spec.proprio)
-    meta = make_meta(act, spec, backbone.encoder_json(), backbone.info(), stats, fps=25.0)
-    writer = CheckpointWriter(run / "checkpoints", meta)
-    writer.save(5, params, {})
-    writer.close()
-    (run / "config.json").write_text(json.dumps({"data": str(root / "data")}))
-    return run, episodes
-
-
-def test_cli_exports_a_loadable_skill(tmp_path, capsys):
-    run, episodes = _run_folder(tmp_path)
+def test_cli_exports_a_loadable_skill(tmp_path, capsys, smoke_skill_run):
+    run, episodes = smoke_skill_run(tmp_path)
     args = export_skill.parse_args(
         [str(run), "--out", str(tmp_path / "art"), "--golden-frames", "3"]
     )

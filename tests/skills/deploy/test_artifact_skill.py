@@ -1,0 +1,84 @@
+"""An exported skill artifact runs as a deployment's skill call: texts from the request, one policy
+step per frame period, commands to the robot, and the outcomes a caller must tell apart."""
+
+import numpy as np
+import pytest
+
+from experiments import export_skill
+from runtime.robot_io import RobotState
+from skills.deploy.calls import ArtifactSkill, UnsupportedSkillArtifact, learned_skill
+from skills.interface import SkillRequest, Status
+from skills.registry import PICK
+
+
+class FakeRobot:
+    """A `RobotInterface` that stands still and counts what the skill does."""
+
+    control_dt = 0.02
+
+    def __init__(self, size=32):
+        self.t, self.sent, self.ticks, self.size = 0.0, [], 0, size
+        self.last_command = None
+
+    def time(self):
+        return self.t
+
+    def observe(self):
+        state = RobotState(
+            joint_pos=np.zeros(18), joint_vel=np.zeros(18), joint_tau=np.zeros(18),
+            gripper_pos=0.04, base_quat=np.array([1.0, 0, 0, 0]), base_gyro=np.zeros(3),
+            base_acc=np.array([0, 0, 9.81]), foot_contact=np.ones(4, bool), stamp=self.t,
+            tick=self.ticks,
+        )  # fmt: skip
+        img = np.full((self.size, self.size, 3), 90, np.uint8)
+        return {"state": state, "head": img, "wrist": img}
+
+    def send(self, command):
+        self.sent.append(command)
+        self.last_command = command
+
+    def step(self):
+        self.ticks += 1
+        self.t += self.control_dt
+
+
+@pytest.fixture(scope="module")
+def artifacts(tmp_path_factory, smoke_skill_run):
+    tmp_path = tmp_path_factory.mktemp("skill")
+    run, _ = smoke_skill_run(tmp_path)
+    out = tmp_path / "artifacts" / "skills" / PICK.name
+    export_skill.main(export_skill.parse_args([str(run), "--out", str(out)]))
+    return tmp_path / "artifacts"
+
+
+def test_exported_skill_runs_as_a_deploy_call_until_its_budget(artifacts):
+    skill = learned_skill(PICK, artifacts)
+    assert isinstance(skill, ArtifactSkill)
+    robot = FakeRobot()
+    out = skill.run(robot, SkillRequest(args={"object": "red cube"}, timeout_s=0.4))
+    # A random-init policy never signals the end: the budget ends the call. The smoke skill acts
+    # at 25 Hz, so each action is held for two 50 Hz ticks.
+    assert out.status in (Status.TIMEOUT, Status.SUCCESS)
+    if out.status is Status.TIMEOUT:
+        assert robot.ticks == 20 and len(robot.sent) == 10 and out.steps == 10
+    assert all(np.all(np.isfinite(c.to_array())) for c in robot.sent)
+    assert "skill/end_prob" in out.metrics
+
+
+def test_missing_text_or_camera_is_a_failure_not_a_crash(artifacts):
+    skill = learned_skill(PICK, artifacts)
+    out = skill.run(FakeRobot(), SkillRequest(args={}, timeout_s=0.1))
+    assert out.status is Status.FAILURE and "object" in out.reason
+    out = skill.run(FakeRobot(size=16), SkillRequest(args={"object": "cube"}, timeout_s=0.1))
+    assert out.status is Status.FAILURE and "expected uint8 (32, 32, 3)" in out.reason
+
+
+def test_a_wbc_artifact_in_a_skill_folder_is_unsupported(tmp_path):
+    import shutil
+
+    from experiments.cli import REPO_ROOT
+
+    dst = tmp_path / "skills" / PICK.name
+    shutil.copytree(REPO_ROOT / "checkpoints" / "wbc" / "artifact", dst)
+    with pytest.raises(UnsupportedSkillArtifact, match="not a skill artifact"):
+        learned_skill(PICK, tmp_path)
