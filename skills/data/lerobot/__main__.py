@@ -33,7 +33,9 @@ class Export:
 
     data_dir: tyro.conf.Positional[Path]
     out: tyro.conf.Positional[Path]
-    cfg: Annotated[ExportConfig, tyro.conf.arg(name="")] = ExportConfig()
+    cfg: Annotated[ExportConfig, tyro.conf.arg(name="")] = dataclasses.field(
+        default_factory=ExportConfig
+    )
 
     def run(self) -> dict:
         t0 = time.perf_counter()
