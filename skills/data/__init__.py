@@ -5,5 +5,5 @@
 - `chunks`: action-chunk indices with the padding mask.
 - `normalize`: `NormStats` of states and actions.
 - `synthetic`: a learnable toy dataset for smoke runs and tests.
-- `lerobot`: LeRobotDataset v2.0 / v2.1 -> `EpisodeData`.
+- `lerobot`: LeRobotDataset v2.0 / v2.1 / v3.0 -> `EpisodeData`, and ours -> v3.0.
 """
