@@ -16,8 +16,9 @@ Mapping of our `EpisodeData` (skills/data/episodes.py) onto a v3.0 dataset:
 | end (T,)                  | `end` bool; also `next.done` (last frame) and `next.success`         |
 | images[cam] (T, H, W, 3)  | `observation.images.<cam>` video, one mp4 per camera per file group, |
 |                           | yuv420p (AV1 by default, crf 30, keyframe every 2 frames)            |
-| task_texts / task         | the LeRobot task string: texts comma-joined (the words our policy is |
-|                           | given), else the task name; meta/tasks.parquet + per-frame task_index|
+| task_texts / task         | the LeRobot task string: texts comma-joined (a text contained in     |
+|                           | another left out), else the task name; meta/tasks.parquet + per-frame|
+|                           | task_index                                                           |
 | fps                       | info.json `fps`; timestamps = frame_index / fps                      |
 | split                     | info.json `splits` ranges (when contiguous)                          |
 | task, task_texts, split,  | episodes metadata columns `wildlma/task`, `wildlma/task_texts`,      |

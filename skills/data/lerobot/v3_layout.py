@@ -35,9 +35,11 @@ COMMAND_NAMES += ("gripper",)  # `wbc.command.Command.to_array`'s layout
 
 
 def lerobot_task(ep: EpisodeData) -> str:
-    """The task string a LeRobot policy is given: our policy's text, the object words
-    (`task_texts`, comma-joined), or the task name when an episode has none."""
-    return ", ".join(ep.task_texts) or ep.task
+    """The task string a LeRobot policy is given: our policy's texts (`task_texts`) comma-joined,
+    leaving out a text that another one contains ("blue block" beside "pick up the blue
+    block"), or the task name when an episode has no texts."""
+    texts = [t for t in ep.task_texts if not any(t != u and t in u for u in ep.task_texts)]
+    return ", ".join(dict.fromkeys(texts)) or ep.task
 
 
 @dataclasses.dataclass(frozen=True)

@@ -13,6 +13,7 @@ from skills.data.episodes import EpisodeFormatError, write_episode
 from skills.data.lerobot import ExportConfig, export_folder, read_lerobot, write_lerobot_v30
 from skills.data.lerobot.__main__ import main as cli
 from skills.data.lerobot.stats import aggregate_stats, vector_stats
+from skills.data.lerobot.v3_layout import lerobot_task
 from skills.data.synthetic import make_synthetic_episode, write_synthetic_dataset
 
 IMAGE_TOL = 6.0  # mean |error| [0..255] that lossy yuv420p coding of these flat images stays under
@@ -102,6 +103,14 @@ def test_export_refuses_bad_input(tmp_path):
         ExportConfig(vcodec="mjpeg")
     # A failed export leaves neither the dataset nor its temporary folder.
     assert sorted(p.name for p in tmp_path.iterdir()) == ["demos", "v3"]
+
+
+def test_lerobot_task_string(make_episode):
+    ep = make_episode()
+    assert lerobot_task(ep) == "door handle, the red mug ☕"
+    ep = dataclasses.replace(ep, task_texts=("pick up the blue block", "blue block", "bin"))
+    assert lerobot_task(ep) == "pick up the blue block, bin"
+    assert lerobot_task(dataclasses.replace(ep, task_texts=())) == "open_door"
 
 
 def test_stats_aggregate_like_one_pass():
@@ -301,7 +310,7 @@ def test_lerobot_package_opens_our_export(tmp_path):
         assert item["episode_index"].item() == ep_idx and item["frame_index"].item() == frame
         np.testing.assert_array_equal(item["observation.state"].numpy(), ep.qpos[frame])
         np.testing.assert_array_equal(item["action"].numpy(), ep.action[frame])
-        assert item["task"] == ", ".join(ep.task_texts)
+        assert item["task"] == lerobot_task(ep)
         for cam in ("head", "wrist"):
             img = item[f"observation.images.{cam}"].numpy()  # (3, H, W) float in [0, 1]
             err = np.abs(img.transpose(1, 2, 0) * 255.0 - ep.images[cam][frame]).mean()
