@@ -17,6 +17,8 @@ VELOCITY_KEY = "observation.velocity"
 ACTION_KEY = "action"
 END_KEY = "end"
 COMMAND_KEY = "command"
+OURS = "wildlma/"
+"""Prefix of the v3.0 episodes-metadata columns that carry our fields LeRobot has no place for."""
 
 
 def read_info(root: Path, versions: tuple[str, ...]) -> dict:

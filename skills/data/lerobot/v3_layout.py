@@ -18,6 +18,7 @@ from skills.data.lerobot.common import (
     CAMERA_PREFIX,
     COMMAND_KEY,
     END_KEY,
+    OURS,
     STATE_KEY,
     VELOCITY_KEY,
 )
@@ -153,6 +154,52 @@ def episode_stats(table, ep: EpisodeData) -> dict:
     for cam in ep.cameras:
         stats[CAMERA_PREFIX + cam] = image_stats(ep.images[cam])
     return stats
+
+
+def episode_row(
+    ep: EpisodeData,
+    ep_idx: int,
+    task: str,
+    file: dict[str, int],
+    start: int,
+    file_start: int,
+    stats: dict,
+    video_keys: list[str],
+) -> dict:
+    """One episode's row of meta/episodes/*.parquet.
+
+    Args:
+      ep: the episode.
+      ep_idx: its episode_index.
+      task: its LeRobot task string.
+      file: {"chunk_index", "file_index"} of the file group it is in (data, videos, metadata).
+      start: index of its first frame in the dataset.
+      file_start: frames before it in its group's files (its video span starts there).
+      stats: its per-feature stats (`episode_stats`).
+      video_keys: the video features.
+    """
+    c, f = file["chunk_index"], file["file_index"]
+    row = {
+        "episode_index": ep_idx,
+        "tasks": [task],
+        "length": ep.length,
+        "data/chunk_index": c,
+        "data/file_index": f,
+        "dataset_from_index": start,
+        "dataset_to_index": start + ep.length,
+    }
+    for key in video_keys:
+        row[f"videos/{key}/chunk_index"], row[f"videos/{key}/file_index"] = c, f
+        row[f"videos/{key}/from_timestamp"] = file_start / ep.fps
+        row[f"videos/{key}/to_timestamp"] = (file_start + ep.length) / ep.fps
+    row["meta/episodes/chunk_index"], row["meta/episodes/file_index"] = c, f
+    for feat, st in stats.items():
+        for name, value in st.items():
+            row[f"stats/{feat}/{name}"] = np.asarray(value).tolist()
+    row[OURS + "task"], row[OURS + "task_texts"] = ep.task, list(ep.task_texts)
+    row[OURS + "split"], row[OURS + "seed"] = ep.split, int(ep.seed)
+    row[OURS + "success"] = bool(ep.success)
+    return row
 
 
 def tasks_table(names: list[str], pa):

@@ -27,6 +27,7 @@ import numpy as np
 from skills.data.episodes import END_FRAMES, EpisodeData, EpisodeFormatError
 from skills.data.lerobot.common import (
     ACTION_KEY,
+    OURS,
     STATE_KEY,
     VELOCITY_KEY,
     camera_features,
@@ -38,9 +39,6 @@ from skills.data.lerobot.common import (
     sort_frames,
 )
 from skills.data.lerobot.v2 import parse_splits, split_of
-
-OURS = "wildlma/"
-"""Prefix of the episodes-metadata columns that carry our fields LeRobot has no place for."""
 
 
 def _read_parquets(folder: Path) -> list[dict]:

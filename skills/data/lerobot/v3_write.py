@@ -31,6 +31,7 @@ from skills.data.lerobot.v3_layout import (
     VIDEO_PATH,
     Spec,
     check_layout,
+    episode_row,
     episode_stats,
     fps_json,
     frame_table,
@@ -38,7 +39,6 @@ from skills.data.lerobot.v3_layout import (
     split_ranges,
     tasks_table,
 )
-from skills.data.lerobot.v3_read import OURS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -157,32 +157,11 @@ class _Writer:
                 gen.send(np.ascontiguousarray(frame))  # type: ignore[attr-defined]
         stats = episode_stats(table, ep)
         self.ep_stats.append(stats)
-        idx = self._paths(group)
-        row = {
-            "_group": group,
-            "episode_index": ep_idx,
-            "tasks": [task],
-            "length": ep.length,
-            "data/chunk_index": idx["chunk_index"],
-            "data/file_index": idx["file_index"],
-            "dataset_from_index": self.frames,
-            "dataset_to_index": self.frames + ep.length,
-        }
-        for cam in self.videos:
-            key = f"videos/{CAMERA_PREFIX + cam}/"
-            row[key + "chunk_index"], row[key + "file_index"] = (
-                idx["chunk_index"],
-                idx["file_index"],
-            )
-            row[key + "from_timestamp"] = self.file_frames / ep.fps
-            row[key + "to_timestamp"] = (self.file_frames + ep.length) / ep.fps
-        row["meta/episodes/chunk_index"], row["meta/episodes/file_index"] = idx.values()
-        for feat, st in stats.items():
-            for name, value in st.items():
-                row[f"stats/{feat}/{name}"] = np.asarray(value).tolist()
-        row.update({OURS + "task": ep.task, OURS + "task_texts": list(ep.task_texts)})
-        row.update({OURS + "split": ep.split, OURS + "seed": int(ep.seed)})
-        row[OURS + "success"] = bool(ep.success)
+        row = episode_row(
+            ep, ep_idx, task, self._paths(group), self.frames, self.file_frames, stats,
+            [CAMERA_PREFIX + c for c in self.videos],
+        )  # fmt: skip
+        row["_group"] = group
         self.meta_rows.append(row)
         self.splits.append(ep.split)
         self.frames += ep.length

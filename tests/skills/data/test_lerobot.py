@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from skills.data.episodes import EpisodeFormatError, read_episode, write_episode
-from skills.data.lerobot import read_lerobot_v21
+from skills.data.lerobot import read_lerobot, read_lerobot_v21
 
 
 def _write_av1(path, frames, fps):
@@ -114,6 +114,11 @@ def test_lerobot_v21(tmp_path):
     # Converted episodes are valid episodes of our format.
     write_episode(tmp_path / "out" / "episode_0.hdf5", eps[0])
     assert read_episode(tmp_path / "out" / "episode_0.hdf5").length == 12
+
+    # The version-dispatching reader takes the v2.1 path for this folder.
+    for a, b in zip(read_lerobot(root), eps, strict=True):
+        np.testing.assert_array_equal(a.action, b.action)
+        np.testing.assert_array_equal(a.images["head"], b.images["head"])
 
     os.remove(root / "videos" / "chunk-000" / "observation.images.wrist" / "episode_000001.mp4")
     with pytest.raises(EpisodeFormatError, match="episode_000001.mp4: missing video"):
