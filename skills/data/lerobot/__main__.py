@@ -29,7 +29,13 @@ def _folder_mb(path: Path) -> float:
 
 @dataclasses.dataclass(frozen=True)
 class Export:
-    """Our demonstrations (episode_<i>.hdf5) -> a LeRobotDataset v3.0 folder."""
+    """Our demonstrations (episode_<i>.hdf5) -> a LeRobotDataset v3.0 folder.
+
+    Attributes:
+      data_dir: the folder of episode_<i>.hdf5 files.
+      out: the LeRobotDataset folder to write (open it with `LeRobotDataset(repo_id, root=out)`).
+      cfg: codec and file grouping.
+    """
 
     data_dir: tyro.conf.Positional[Path]
     out: tyro.conf.Positional[Path]
