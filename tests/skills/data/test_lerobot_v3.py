@@ -327,3 +327,48 @@ def test_lerobot_package_opens_our_export(tmp_path):
     assert feats["observation.images.head"].type == FeatureType.VISUAL
     assert feats["observation.images.head"].shape == (3, 32, 32)
     assert feats["action"].type == FeatureType.ACTION
+
+
+def test_reads_a_dataset_lerobot_wrote(tmp_path):
+    """LeRobot's own writer (`LeRobotDataset.create`, `add_frame`, `save_episode`) -> our reader."""
+    le = pytest.importorskip("lerobot.datasets.lerobot_dataset")
+    feats = {
+        "observation.state": {"dtype": "float32", "shape": (4,), "names": None},
+        "action": {"dtype": "float32", "shape": (3,), "names": None},
+        "observation.images.head": {
+            "dtype": "video",
+            "shape": (32, 48, 3),
+            "names": ["height", "width", "channels"],
+        },
+    }
+    root = tmp_path / "le"
+    ds = le.LeRobotDataset.create("test/le", fps=10, features=feats, root=root, use_videos=True)
+    rng = np.random.default_rng(0)
+    want = []
+    for e, (n, task) in enumerate(((12, "pick up the cup"), (9, "open the door"))):
+        state = rng.normal(size=(n, 4)).astype(np.float32)
+        action = rng.normal(size=(n, 3)).astype(np.float32)
+        frames = _frames(n, e)
+        for k in range(n):
+            ds.add_frame(
+                {
+                    "observation.state": state[k],
+                    "action": action[k],
+                    "observation.images.head": frames[k],
+                    "task": task,
+                }
+            )
+        ds.save_episode()
+        want.append((state, action, frames, task))
+    ds.finalize()
+
+    got = read_lerobot(root)
+    assert len(got) == 2
+    for ep, (state, action, frames, task) in zip(got, want, strict=True):
+        np.testing.assert_array_equal(ep.qpos, state)
+        np.testing.assert_array_equal(ep.action, action)
+        assert ep.task_texts == (task,) and ep.fps == 10.0 and ep.cameras == ("head",)
+        head = ep.images["head"].astype(int)
+        dist = np.abs(head[:, None] - frames[None].astype(int)).mean(axis=(2, 3, 4))
+        np.testing.assert_array_equal(dist.argmin(1), np.arange(len(head)))
+        assert dist.diagonal().mean() < IMAGE_TOL
