@@ -295,7 +295,11 @@ def test_lerobot_package_opens_our_export(tmp_path):
     """LeRobot's own loader on our export (runs where `lerobot` imports, e.g. a separate venv)."""
     le = pytest.importorskip("lerobot.datasets.lerobot_dataset")
     from lerobot.configs.types import FeatureType
-    from lerobot.datasets.utils import dataset_to_policy_features
+
+    try:  # lerobot >= 0.5 moved it
+        from lerobot.utils.feature_utils import dataset_to_policy_features
+    except ImportError:
+        from lerobot.datasets.utils import dataset_to_policy_features
 
     data = _demos(tmp_path)
     out = export_folder(data, tmp_path / "v3", ExportConfig(episodes_per_file=2))
