@@ -8,5 +8,5 @@
 - `texts`: the planner's object words per scene, one source for recording and deploy.
 - `relabel`: rewrite stored texts of recorded episodes (`python -m skills.data.relabel DIR`).
 - `synthetic`: a learnable toy dataset for smoke runs and tests.
-- `lerobot`: LeRobotDataset v2.0 / v2.1 -> `EpisodeData`.
+- `lerobot`: LeRobotDataset v2.0 / v2.1 / v3.0 -> `EpisodeData`, and ours -> v3.0.
 """
