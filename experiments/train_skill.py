@@ -218,13 +218,13 @@ def get_config(preset: Preset = "default") -> TrainSkillConfig:
             preset="cpu",
             act=CPU_ACT,
             train=TrainConfig(
-                steps=12_000,
-                batch_size=32,
-                lr=1e-4,
-                warmup_steps=500,
+                steps=4_000,
+                batch_size=16,
+                lr=2e-4,
+                warmup_steps=300,
                 log_every=100,
-                val_every=1_000,
-                ckpt_every=4_000,
+                val_every=500,
+                ckpt_every=1_000,
                 val_frames=512,
             ),
             name="cpu",
@@ -235,19 +235,20 @@ def get_config(preset: Preset = "default") -> TrainSkillConfig:
 
 
 # The CPU preset's policy: ACT's layout (VAE, camera tokens, text map, end head) at a quarter of
-# the width and half the depth, and a 2 s chunk (50 frames at 25 Hz), so a 2-core machine trains
-# it in well under an hour on cached sim-CLIP features. Deployed as ACT is: queried every step
-# with temporal ensembling (m = 0.01, ACT's value).
+# the width, its image tokens 2 x 2-pooled (the text map is pooled after it is computed), and a
+# 2 s chunk (50 frames at 25 Hz), so a 2-core machine trains it in well under an hour on cached
+# sim-CLIP features. Deployed as ACT is: queried every step with temporal ensembling (m = 0.01).
 CPU_ACT = ACTConfig(
     chunk_size=50,
     n_action_steps=1,
-    d_model=256,
-    n_heads=8,
-    dim_feedforward=1024,
+    d_model=128,
+    n_heads=4,
+    dim_feedforward=512,
     n_encoder_layers=2,
     n_decoder_layers=1,
-    n_vae_encoder_layers=2,
+    n_vae_encoder_layers=1,
     temporal_ensemble_coeff=0.01,
+    feature_pool=2,
 )
 
 PRESETS = {p: (lambda p=p: get_config(p)) for p in ("default", "cpu", "smoke")}

@@ -3,7 +3,9 @@ cameras rendered at their own rate.
 
 Control runs at `control_hz` (50 Hz, the WBC's rate) with `physics substeps` of the model's
 timestep in between; frames (proprioception, images, the command) are recorded at `record_hz`,
-which must divide the control rate, so the renderer only runs on recorded steps. The controller
+which must divide the control rate, so the renderer only runs on recorded steps. The operator
+is asked for a command at each recorded frame and that command is held until the next one: one
+action per frame, exactly what a learned skill acting at the recorded rate sends. The controller
 is anything with the `LowLevelController` shape: `reset(model, data)` and
 `__call__(data, command) -> ctrl (nu,)` (wbc.controller's decoupled IK arm or the trained WBC).
 """
@@ -157,8 +159,10 @@ def run_episode(
     fired = False
     for step in range(n_steps):
         t = step / cfg.control_hz
-        cmd = operator.command(t, model, data)
         if step % cfg.record_every == 0:
+            # A zero-order hold at the recording rate: the recorded action is the command the
+            # robot tracks until the next frame, as a skill acting at this rate will send it.
+            cmd = operator.command(t, model, data)
             qpos.append(data.qpos[qi].copy())
             qvel.append(data.qvel[vi].copy())
             cmds.append(np.asarray(cmd.to_array(), np.float32))
