@@ -12,9 +12,13 @@ The skill ABI, by function and input/output name (batch dim B first, B = 1 here)
 `ChunkExecutor` is the deploy-time chunk logic of the manifest's `chunking`: with
 `ensemble_coeff` (the exporter's default, ACT's deployment), a chunk is predicted every step and
 the overlapping predictions are averaged (`TemporalEnsembler`); without, a chunk is predicted
-every `action_steps` steps and executed in order. Each step's end probability (ensembled, when
-ensembling) feeds the end rule once (`EndDetector`: `end_consecutive` predictions in a row above
-`end_threshold` stop the skill).
+every `action_steps` steps and executed in order. The end rule (`EndDetector`: `end_consecutive`
+predictions in a row above `end_threshold` stop the skill) is fed once per step: when ensembling,
+the newest prediction's end probability for the current step, not the ensembled one. The end
+head classifies the current state (the demo's last n frames), and only the newest chunk has seen
+it: the ensemble mixes in chunks made up to k steps ago (k = 100 frames is 4 s at 25 Hz, nearly
+uniform weights at m = 0.01), which would delay the stop by seconds and let one low prediction
+fail to reset the count. Without ensembling, each executed step's end probability is fed.
 
 `SKILL_FILE` (skill.json, one of the artifact's hashed files) says what the manifest cannot:
 the proprio kind of the `proprio` input ("robot": `envs.robot.proprio_from_qpos`, built here from
@@ -122,7 +126,9 @@ class ChunkExecutor:
     def step(self, predict: Callable[[], Chunk]) -> tuple[np.ndarray, float, bool]:
         """(action (A,), end probability, stop); `predict()` is called only when a chunk is due."""
         if self.ensembler is not None:
-            action, end = self.ensembler.update(*predict())
+            actions, ends = predict()
+            action, _ = self.ensembler.update(actions)
+            end = float(np.asarray(ends)[0])  # the newest prediction (module docstring)
         else:
             if not self._pending:
                 actions, ends = predict()

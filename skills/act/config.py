@@ -54,7 +54,8 @@ class ACTConfig:
         the oldest prediction (ACT's 0.01, the default); None = off: chunks of n_action_steps run
         open loop (LeRobot's default). Needs n_action_steps == 1.
       end_tau: end-probability threshold of the deployment end detector.
-      end_window: consecutive predictions above `end_tau` that stop the skill.
+      end_window: consecutive predictions above `end_tau` that stop the skill (with ensembling,
+        each query's own end probability counts, see `runtime.skill`).
       dtype: compute dtype of the policy ("float32" or "bfloat16"; params stay float32).
       attention_impl: how every attention layer's softmax(q k^T / sqrt(d)) v runs (the params are
         the same, so a checkpoint runs under any choice):

@@ -243,7 +243,8 @@ class SkillRunner:
     `hold_steps(control_hz)` control steps). With `temporal_ensemble_coeff` (the default), a
     chunk is predicted every step and overlapping predictions are averaged; without, a chunk is
     predicted every `n_action_steps` steps and executed in order. Each step's end probability
-    (ensembled, or from the executing chunk) feeds the sliding-window `EndDetector` once.
+    (the newest prediction's, or the executing chunk's) feeds the sliding-window `EndDetector`
+    once (see `runtime.skill`).
     """
 
     def __init__(self, policy: SkillPolicy, texts: Sequence[str] | str = ()):

@@ -136,7 +136,8 @@ def test_temporal_ensembling_averages_overlapping_chunks(tmp_path):
     offset = a0[0]
     # step 1: chunk 0's step 1 (1) and chunk 1's step 0 (10), equal weights
     np.testing.assert_allclose(a1 - offset, [5.5, 5.5], atol=1e-4)
-    assert e1 == pytest.approx(0.75) and (s0, s1) == (False, False)  # the mean 0.75 resets
+    # the end rule reads the newest prediction (0.6 resets), not the ensembled 0.75
+    assert e1 == pytest.approx(0.6) and (s0, s1) == (False, False)
 
 
 def test_text_goes_through_the_artifacts_tokenizer_and_tower(per_step):

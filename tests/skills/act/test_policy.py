@@ -5,9 +5,12 @@ from __future__ import annotations
 import dataclasses
 
 import jax
+import mujoco
 import numpy as np
 import pytest
 
+from envs import robot
+from runtime.skill import ChunkExecutor
 from skills.act.checkpoint import CheckpointError, load_checkpoint
 from skills.act.config import ACTConfig
 from skills.act.model import PolicyInputs
@@ -59,8 +62,10 @@ def test_inference_matches_training_path(policy_and_run):
     text = ep.task_texts[0]
     actions, end = policy(_obs(ep, t), [text])
     stats = policy.norm_stats
+    assert policy.spec.proprio == "robot" and policy.fps == 25.0
+    state = robot.proprio_from_qpos(ep.qpos[t])  # the training arrays' state of this frame
     inputs = PolicyInputs(
-        state=stats["state"].normalize(ep.qpos[t])[None].astype(np.float32),
+        state=stats["state"].normalize(state)[None].astype(np.float32),
         features=np.asarray(cache.features[row])[None],
         text_emb=b.text_embeddings([text])[None],
     )
@@ -69,6 +74,50 @@ def test_inference_matches_training_path(policy_and_run):
         actions, stats["action"].denormalize(np.asarray(out.actions[0])), rtol=1e-3, atol=1e-3
     )
     np.testing.assert_allclose(end, jax.nn.sigmoid(out.end_logits[0]), atol=1e-3)
+
+
+def test_root_world_position_and_yaw_do_not_change_the_policy(policy_and_run):
+    """The policy reads proprioception, not the free joint's world pose."""
+    policy, run, cfg = policy_and_run
+    ep = read_episode(sorted(cfg.data.glob("episode_*.hdf5"))[0])
+    obs = _obs(ep, 5)
+    moved = obs.qpos.copy()
+    moved[:3] += (3.0, -7.0, 0.0)
+    yaw = np.array([np.cos(0.9), 0.0, 0.0, np.sin(0.9)])  # a 1.8 rad turn about world z
+    out = np.zeros(4)
+    mujoco.mju_mulQuat(out, yaw, moved[3:7])
+    moved[3:7] = out
+    a, e = policy(obs, ["red ball"])
+    a2, e2 = policy(dataclasses.replace(obs, qpos=moved), ["red ball"])
+    np.testing.assert_allclose(a2, a, atol=1e-5)
+    np.testing.assert_allclose(e2, e, atol=1e-6)
+    tilted = obs.qpos.copy()
+    tilted[3:7] = (np.cos(0.15), np.sin(0.15), 0.0, 0.0)  # a roll: the IMU sees it
+    assert not np.allclose(policy(dataclasses.replace(obs, qpos=tilted), ["red ball"])[0], a)
+
+
+def test_end_rule_per_prediction_under_the_default_chunk_spec():
+    """Deploy default: queried every step, ensembled, the end rule fed once per prediction:
+    9 predictions above tau = 0.8 go on, the 10th stops; one at or below tau resets."""
+    cfg = ACTConfig()
+    spec = cfg.chunk_spec()
+    assert (spec.action_steps, spec.ensemble_coeff) == (1, 0.01)
+    assert (spec.end_threshold, spec.end_consecutive) == (0.8, 10)
+    k = cfg.chunk_size
+    calls = []
+
+    def predict(p):
+        return lambda: calls.append(p) or (np.zeros((k, 11)), np.full(k, p))
+
+    ex = ChunkExecutor(spec)
+    script = [0.9] * 9 + [0.8] + [0.9] * 9 + [0.81]
+    got = [ex.step(predict(p)) for p in script]
+    assert len(calls) == len(script)  # one prediction per step
+    assert [e for _, e, _ in got] == pytest.approx(script)  # each prediction's own end prob
+    assert [s for _, _, s in got] == [False] * 19 + [True]  # 9 highs go on, the 10th stops
+    ex.reset()
+    stops = [ex.step(predict(0.8))[2] for _ in range(30)]
+    assert not any(stops)  # at tau never stops
 
 
 def test_load_policy_errors(policy_and_run, tmp_path):
