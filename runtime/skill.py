@@ -73,17 +73,22 @@ def hold_steps(fps: float | None, control_hz: float) -> int:
     return int(round(k))
 
 
-def proprio_from_state(state: RobotState) -> np.ndarray:
-    """(envs.robot.PROPRIO_SIZE,) float32 proprio of a driver's measurement: the same
-    `envs.robot.proprio_from_qpos` the policy was trained on, over the recorded qpos layout (the
-    root position, which it ignores, zero; both fingers at the one reported opening)."""
+def qpos_from_state(state: RobotState) -> np.ndarray:
+    """(envs.robot.RECORDED_QPOS,) the recorded-qpos layout of a driver's measurement (root
+    position from the estimator, zero without one; both fingers at the one reported opening), so
+    a `skills.act.policy.SkillObservation` can be made from a `RobotState`."""
     joints = np.asarray(state.joint_pos, np.float64)
     if joints.shape != (len(robot.LEG_JOINTS) + len(robot.ARM_JOINTS),):
         raise ValueError(f"RobotState.joint_pos has shape {joints.shape}, expected (18,)")
-    grip = float(state.gripper_pos)
-    qpos = np.concatenate([np.zeros(3), np.asarray(state.base_quat, np.float64), joints,
-                           [grip] * len(robot.FINGER_JOINTS)])  # fmt: skip
-    return np.asarray(robot.proprio_from_qpos(qpos), np.float32)
+    pos = np.zeros(3) if state.base_pos is None else np.asarray(state.base_pos, np.float64)
+    grip = [float(state.gripper_pos)] * len(robot.FINGER_JOINTS)
+    return np.concatenate([pos, np.asarray(state.base_quat, np.float64), joints, grip])
+
+
+def proprio_from_state(state: RobotState) -> np.ndarray:
+    """(envs.robot.PROPRIO_SIZE,) float32 proprio of a driver's measurement: the same
+    `envs.robot.proprio_from_qpos` the policy was trained on (it ignores the root position)."""
+    return np.asarray(robot.proprio_from_qpos(qpos_from_state(state)), np.float32)
 
 
 def read_skill_info(artifact: Artifact) -> dict:

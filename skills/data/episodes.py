@@ -11,7 +11,9 @@ One `episode_{i}.hdf5` per demonstration, in ACT's layout plus the WBC command a
 /command                      (T, 11)        float32  the WBC command (optional: datasets whose
                                                       action is not a WBC command omit it)
 /end                          (T,)           uint8    1 on the last `END_FRAMES` frames
-/task_texts                   (N,)           str      object names / phrases for the cross-attention
+/task_texts                   (N,)           str      the planner's object words for the skill
+                                                      (`skills.data.texts`; rewrite old ones with
+                                                      `python -m skills.data.relabel DIR`)
 attrs: task (str), split (str), seed (int), success (bool), fps (float), format_version (int)
 ```
 
@@ -72,14 +74,16 @@ class EpisodeData:
       qvel: (T, nv) float32 joint velocities (nv may be 0).
       images: camera name -> (T, H, W, 3) uint8 RGB. May be empty when read with `images=False`.
       action: (T, A) float32 action the operator sent (the WBC command vector for our robot).
-      task_texts: phrases for the image-text cross-attention (e.g. object names).
+      task_texts: the skill's text arguments for the image-text cross-attention: the planner's
+        object words ("red cube"), one source with deploy (`skills.data.texts`).
       command: (T, 11) float32 WBC command, or None for datasets whose action is something else.
       end: (T,) uint8 end labels; None fills `end_labels(T)`.
       task: task name.
       split: "train", "val", ...
       seed: scene seed of the demo (-1 when unknown).
       success: whether the operator completed the task.
-      fps: control rate of the recording [Hz].
+      fps: frame rate of the recording [Hz]: one action per frame, so the policy trained on it
+        acts at this rate (`skills.data.dataset.recording_fps`).
     """
 
     qpos: np.ndarray

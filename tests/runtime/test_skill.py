@@ -18,7 +18,7 @@ from jax import export
 
 from runtime.artifact import ArtifactFields, load, write_artifact
 from runtime.manifest import ArtifactError, CameraSpec, ChunkSpec
-from runtime.skill import ArtifactSkill, ChunkExecutor
+from runtime.skill import SKILL_FILE, ArtifactSkill, ChunkExecutor, hold_steps
 from runtime.tokenizer import VOCAB_FILE
 
 MERGES = Path(__file__).resolve().parents[2] / "skills/encoders/assets/bpe_simple_vocab_16e6.txt.gz"
@@ -45,7 +45,8 @@ def text(params, inputs):
     return {"text_emb": inputs["tokens"][:, 1:4].astype(jnp.float32) * params["scale"]}
 
 
-def _artifact(d: Path, chunking: ChunkSpec, ramp: float = 0.0) -> Path:
+def _artifact(d: Path, chunking: ChunkSpec, ramp: float = 0.0, skill: str | None = None) -> Path:
+    """The scripted artifact; `skill`: the text of its skill.json (none without)."""
     (b,) = export.symbolic_shape("B")
     s = jax.ShapeDtypeStruct
     # (1,)-shaped, not scalars: safetensors stores a 0-d array as (1,)
@@ -73,6 +74,10 @@ def _artifact(d: Path, chunking: ChunkSpec, ramp: float = 0.0) -> Path:
     }
     d.mkdir(parents=True)
     shutil.copyfile(MERGES, d / VOCAB_FILE)
+    extra = (VOCAB_FILE,)
+    if skill is not None:
+        (d / SKILL_FILE).write_text(skill)
+        extra += (SKILL_FILE,)
     fields = ArtifactFields(
         kind="skill",
         name="scripted",
@@ -81,7 +86,7 @@ def _artifact(d: Path, chunking: ChunkSpec, ramp: float = 0.0) -> Path:
         entry="chunk",
         cameras=CAMERAS,
         chunking=chunking,
-        extra_files=(VOCAB_FILE,),
+        extra_files=extra,
     )
     write_artifact(d, exported, {"chunk": w_chunk, "text": w_text}, fields, golden)
     return d
@@ -183,3 +188,54 @@ def test_executor_without_an_artifact():
     got = [ex.step(lambda: next(chunks)) for _ in range(4)]
     assert [s for _, _, s in got] == [False, False, True, True]
     assert [a[0] for a, _, _ in got] == [0, 1, 0, 1]
+
+
+def test_proprio_from_a_drivers_state_is_the_training_proprio():
+    """The sim driver's RobotState gives the vector `envs.robot.proprio_from_qpos` gives on the
+    recorded qpos (IMU quaternion sensor = root orientation; reported opening = left finger)."""
+    import mujoco
+
+    from envs import robot
+    from runtime.drivers.sim import MujocoDriver
+    from runtime.skill import proprio_from_state, qpos_from_state
+
+    drv = MujocoDriver()
+    m, d = drv.model, drv.data
+    idx = robot.RobotIndex.from_model(m)
+    d.qpos[idx.root_qpos : idx.root_qpos + 7] = (1.5, -2.0, 0.5, 0.98, 0.1, -0.1, 0.14)
+    d.qpos[idx.root_qpos + 3 : idx.root_qpos + 7] /= np.linalg.norm(d.qpos[3:7])
+    d.qpos[idx.arm_qpos] += 0.2
+    d.qpos[idx.finger_qpos] = 0.03
+    mujoco.mj_forward(m, d)
+    state = drv.observe()
+    r = idx.root_qpos
+    recorded = np.concatenate([d.qpos[r : r + 7], d.qpos[idx.leg_qpos], d.qpos[idx.arm_qpos],
+                               d.qpos[idx.finger_qpos]])  # fmt: skip
+    np.testing.assert_allclose(qpos_from_state(state), recorded, atol=1e-6)
+    np.testing.assert_allclose(
+        proprio_from_state(state), robot.proprio_from_qpos(recorded), atol=1e-6
+    )
+    assert proprio_from_state(state).shape == (robot.PROPRIO_SIZE,)
+
+
+def test_skill_file_sets_the_proprio_kind_and_rate(tmp_path):
+    import json
+
+    skill = ArtifactSkill(load(_artifact(tmp_path / "a", _spec())), "x")
+    assert (skill.proprio_kind, skill.fps) == ("qpos", None)  # no skill.json: raw, rate unknown
+    with pytest.raises(ValueError, match="frame rate is unknown"):
+        skill.hold_steps(50.0)
+    with pytest.raises(ValueError, match="raw 'qpos' proprio"):
+        skill.proprio(None)
+    info = json.dumps({"proprio": "qpos", "fps": 25.0})
+    skill = ArtifactSkill(load(_artifact(tmp_path / "b", _spec(), skill=info)), "x")
+    assert (skill.fps, skill.hold_steps(50.0), hold_steps(25.0, 50.0)) == (25.0, 2, 2)
+    with pytest.raises(ValueError, match="does not divide"):
+        skill.hold_steps(60.0)
+    robot_info = json.dumps({"proprio": "robot", "fps": 25.0})
+    art = load(_artifact(tmp_path / "c", _spec(), skill=robot_info))
+    with pytest.raises(ArtifactError, match="proprio 'robot' is 22 wide, the input is 2"):
+        ArtifactSkill(art, "x")
+    art = load(_artifact(tmp_path / "d", _spec(), skill=json.dumps({"proprio": "joints"})))
+    with pytest.raises(ArtifactError, match="skill.json: proprio: must be 'qpos' or 'robot'"):
+        ArtifactSkill(art, "x")
