@@ -55,7 +55,8 @@ def test_training_skips_and_reports_each_corrupt_episode(damaged, train_skill):
     run = root / "runs" / summary["run_dir"].split("/")[-1]
     assert ckpt_lib.latest_step(run) == 10  # the run trained on the 3 readable episodes
     # The cache built without the damaged episode is reused, still leaving it out.
-    again = train_skill.main(_cfg(train_skill, root))
+    with pytest.warns(UserWarning, match="skipping corrupt episode"):
+        again = train_skill.main(_cfg(train_skill, root))
     assert {s["path"] for s in again["skipped"]} == set(skipped)
 
 
