@@ -24,7 +24,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from runtime.skill import ChunkExecutor, hold_steps
+from runtime.robot_io import RobotState
+from runtime.skill import ChunkExecutor, hold_steps, qpos_from_state
 from skills.act.backbone import Backbone, backbone_from_meta
 from skills.act.checkpoint import CheckpointError, check_params_match, load_checkpoint
 from skills.act.config import ACTConfig, ACTSpec
@@ -50,10 +51,21 @@ class SkillObservation:
 
     @classmethod
     def coerce(cls, obs: Any) -> SkillObservation:
-        """A SkillObservation from itself, a mapping with "images" and "qpos", or any object
-        with those attributes (robot interfaces return free-form observations)."""
+        """A SkillObservation from itself, a mapping with "images" and "qpos", a deployed robot's
+        observation (`skills.deploy.robot.RuntimeRobot.observe`: "state" a `RobotState`, camera
+        images at the top level; the qpos is `runtime.skill.qpos_from_state`), or any object
+        with images and qpos attributes (robot interfaces return free-form observations)."""
         if isinstance(obs, cls):
             return obs
+        if (
+            isinstance(obs, Mapping)
+            and "qpos" not in obs
+            and isinstance(obs.get("state"), RobotState)
+        ):
+            images = obs.get("images") or {
+                k: v for k, v in obs.items() if isinstance(v, np.ndarray) and v.ndim == 3
+            }
+            return cls(images=images, qpos=qpos_from_state(obs["state"]))
         if isinstance(obs, Mapping):
             if "images" not in obs or "qpos" not in obs:
                 raise ValueError(

@@ -172,3 +172,24 @@ def test_runner_chunks_and_stops():
         a1, [5.5, 5.5]
     )  # mean of chunk 0's step 1 (1) and chunk 1's step 0 (10)
     assert (s0, s1) == (False, True) and e1 == pytest.approx(0.9)
+
+
+def test_observation_from_a_deployed_robot():
+    """`RuntimeRobot.observe()` ({"state": RobotState, "base_pose", cameras...}) gives the full
+    recorded qpos layout the policy takes."""
+    from runtime.robot_io import RobotState
+
+    joints = np.arange(18, dtype=np.float64) * 0.1
+    state = RobotState(
+        joint_pos=joints, joint_vel=np.zeros(18), joint_tau=np.zeros(18), gripper_pos=0.02,
+        base_quat=np.array([1.0, 0, 0, 0]), base_gyro=np.zeros(3), base_acc=np.zeros(3),
+        foot_contact=np.ones(4, bool), stamp=0.0, tick=0, base_pos=np.array([4.0, 5.0, 0.5]),
+    )  # fmt: skip
+    img = np.zeros((8, 8, 3), np.uint8)
+    obs = SkillObservation.coerce({"state": state, "base_pose": (4.0, 5.0, 0.0), "head": img,
+                                   "wrist": img + 1})  # fmt: skip
+    assert set(obs.images) == {"head", "wrist"} and obs.images["wrist"][0, 0, 0] == 1
+    assert obs.qpos.shape == (robot.RECORDED_QPOS,)
+    np.testing.assert_array_equal(obs.qpos[:7], [4.0, 5.0, 0.5, 1.0, 0, 0, 0])
+    np.testing.assert_array_equal(obs.qpos[7:25], joints)
+    np.testing.assert_array_equal(obs.qpos[25:], [0.02, 0.02])
