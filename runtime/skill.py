@@ -12,9 +12,13 @@ The skill ABI, by function and input/output name (batch dim B first, B = 1 here)
 `ChunkExecutor` is the deploy-time chunk logic of the manifest's `chunking`: with
 `ensemble_coeff` (the exporter's default, ACT's deployment), a chunk is predicted every step and
 the overlapping predictions are averaged (`TemporalEnsembler`); without, a chunk is predicted
-every `action_steps` steps and executed in order. Each step's end probability (ensembled, when
-ensembling) feeds the end rule once (`EndDetector`: `end_consecutive` predictions in a row above
-`end_threshold` stop the skill).
+every `action_steps` steps and executed in order. The end rule (`EndDetector`: `end_consecutive`
+predictions in a row above `end_threshold` stop the skill) is fed once per step: when ensembling,
+the newest prediction's end probability for the current step, not the ensembled one. The end
+head classifies the current state (the demo's last n frames), and only the newest chunk has seen
+it: the ensemble mixes in chunks made up to k steps ago (k = 100 frames is 4 s at 25 Hz, nearly
+uniform weights at m = 0.01), which would delay the stop by seconds and let one low prediction
+fail to reset the count. Without ensembling, each executed step's end probability is fed.
 
 `SKILL_FILE` (skill.json, one of the artifact's hashed files) says what the manifest cannot:
 the proprio kind of the `proprio` input ("robot": `envs.robot.proprio_from_qpos`, built here from
@@ -69,17 +73,22 @@ def hold_steps(fps: float | None, control_hz: float) -> int:
     return int(round(k))
 
 
-def proprio_from_state(state: RobotState) -> np.ndarray:
-    """(envs.robot.PROPRIO_SIZE,) float32 proprio of a driver's measurement: the same
-    `envs.robot.proprio_from_qpos` the policy was trained on, over the recorded qpos layout (the
-    root position, which it ignores, zero; both fingers at the one reported opening)."""
+def qpos_from_state(state: RobotState) -> np.ndarray:
+    """(envs.robot.RECORDED_QPOS,) the recorded-qpos layout of a driver's measurement (root
+    position from the estimator, zero without one; both fingers at the one reported opening), so
+    a `skills.act.policy.SkillObservation` can be made from a `RobotState`."""
     joints = np.asarray(state.joint_pos, np.float64)
     if joints.shape != (len(robot.LEG_JOINTS) + len(robot.ARM_JOINTS),):
         raise ValueError(f"RobotState.joint_pos has shape {joints.shape}, expected (18,)")
-    grip = float(state.gripper_pos)
-    qpos = np.concatenate([np.zeros(3), np.asarray(state.base_quat, np.float64), joints,
-                           [grip] * len(robot.FINGER_JOINTS)])  # fmt: skip
-    return np.asarray(robot.proprio_from_qpos(qpos), np.float32)
+    pos = np.zeros(3) if state.base_pos is None else np.asarray(state.base_pos, np.float64)
+    grip = [float(state.gripper_pos)] * len(robot.FINGER_JOINTS)
+    return np.concatenate([pos, np.asarray(state.base_quat, np.float64), joints, grip])
+
+
+def proprio_from_state(state: RobotState) -> np.ndarray:
+    """(envs.robot.PROPRIO_SIZE,) float32 proprio of a driver's measurement: the same
+    `envs.robot.proprio_from_qpos` the policy was trained on (it ignores the root position)."""
+    return np.asarray(robot.proprio_from_qpos(qpos_from_state(state)), np.float32)
 
 
 def read_skill_info(artifact: Artifact) -> dict:
@@ -122,7 +131,9 @@ class ChunkExecutor:
     def step(self, predict: Callable[[], Chunk]) -> tuple[np.ndarray, float, bool]:
         """(action (A,), end probability, stop); `predict()` is called only when a chunk is due."""
         if self.ensembler is not None:
-            action, end = self.ensembler.update(*predict())
+            actions, ends = predict()
+            action, _ = self.ensembler.update(actions)
+            end = float(np.asarray(ends)[0])  # the newest prediction (module docstring)
         else:
             if not self._pending:
                 actions, ends = predict()
