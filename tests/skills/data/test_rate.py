@@ -56,12 +56,6 @@ def test_one_action_per_frame_from_that_frames_control_step(recorded):
     np.testing.assert_array_equal(sent[::k][: ep.length], ep.action)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="wbc/teleop/rollout.py asks the operator for a new command every control step, so "
-    "the command changes between recorded frames; a policy that acts at the recorded rate holds "
-    "it. Needs a zero-order hold at record_hz in run_episode (reported; wbc/ is not ours here).",
-)
 def test_the_command_is_held_until_the_next_frame(recorded):
     ep, sent, cfg = recorded
     k = cfg.record_every
