@@ -6,7 +6,8 @@
 action is a WBC command vector (`wbc.command.COMMAND_SIZE` entries) and is sent to the robot as
 `Command.from_array`, with the base twist clipped to the WBC's `CommandLimits`. Like CLIP-ACT's
 deployment loop, a chunk is predicted, its first `n_action_steps` actions are executed one per
-control step, and each executed step's end probability is fed to the stop rule. The run ends with
+control step (held for one frame period of the training data when the policy has an `fps`), and
+each executed step's end probability is fed to the stop rule. The run ends with
 SUCCESS on the end signal, FAILURE on a malformed or non-finite action, or TIMEOUT. (CLIP-ACT's
 temporal ensembling is not reproduced here: with it, use n_action_steps=1 or its `SkillRunner`.)
 """
@@ -21,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from runtime.end_signal import EndDetector
+from runtime.skill import hold_steps
 from skills.interface import RobotInterface, SkillOutcome, SkillRequest, SkillSpec, Status
 from wbc.command import COMMAND_SIZE, Command, CommandLimits
 
@@ -112,6 +114,10 @@ class LearnedSkill:
             return SkillOutcome(Status.FAILURE, str(e))
         timeout = request.timeout_s if request.timeout_s is not None else cfg.timeout_s
         self._reset_stop_rule()
+        # A policy that knows its training data's frame rate acts at it: each action is held for
+        # the control ticks of one frame period (2 at 25 Hz frames and 50 Hz control).
+        fps = getattr(self.policy, "fps", None)
+        hold = hold_steps(fps, 1.0 / robot.control_dt) if isinstance(fps, int | float) else 1
         t0, steps, last_p = robot.time(), 0, float("nan")
 
         def outcome(status: Status, reason: str) -> SkillOutcome:
@@ -147,7 +153,8 @@ class LearnedSkill:
                 if robot.time() - t0 >= timeout:
                     return outcome(Status.TIMEOUT, f"no end signal within {timeout:.1f} s")
                 robot.send(action_to_command(action, cfg.limits))
-                robot.step()
+                for _ in range(hold):
+                    robot.step()
                 steps += 1
                 last_p = float(p)
                 if self.should_stop(last_p):

@@ -126,3 +126,15 @@ def test_defaults_come_from_a_clip_act_policy_config():
         KinematicBase(Pose2D(0, 0)), SkillRequest(args={"object": "a", "receptacle": "b"})
     )
     assert out.ok and out.steps == 2  # window 2 at tau 0.5
+
+
+def test_a_policy_with_a_frame_rate_holds_each_action_for_its_frame_period():
+    def policy(obs, texts):
+        return chunk(k=4), np.zeros(4)
+
+    policy.fps = 25.0  # the training data's rate; KinematicBase ticks at 50 Hz
+    robot = Logged(Pose2D(0, 0, 0))
+    skill = LearnedSkill(PLACE, policy, cfg=LearnedSkillConfig(n_action_steps=4, timeout_s=0.4))
+    out = skill.run(robot, SkillRequest(args={"receptacle": "bin", "object": "can"}))
+    assert out.status is Status.TIMEOUT
+    assert len(robot.sent) == 10 and robot.time() == pytest.approx(0.4)
