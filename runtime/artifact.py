@@ -33,6 +33,7 @@ from runtime.manifest import (
     FunctionSpec,
     Manifest,
     RobotSpec,
+    SafetySpec,
     TensorSpec,
     from_json,
     to_json,
@@ -51,6 +52,7 @@ class ArtifactFields:
     config_hash: str
     entry: str
     robot: RobotSpec | None = None
+    safety: SafetySpec | None = None  # required with `robot`: the deploy limits
     cameras: tuple[CameraSpec, ...] = ()
     chunking: ChunkSpec | None = None
     jax_window: tuple[str, str] | None = None  # default: [this jax, two minor versions on)
@@ -143,7 +145,9 @@ def write_artifact(
         params, inputs, outputs = _signature(exp)
         (out / f"{fname}.jax").write_bytes(exp.serialize())
         save_file(
-            {k: np.ascontiguousarray(v) for k, v in weights[fname].items()},
+            # np.asarray(order="C"), not np.ascontiguousarray: the latter returns a 0-d (scalar)
+            # weight as shape (1,), which the blob's parameter aval then refuses at load.
+            {k: np.asarray(v, order="C") for k, v in weights[fname].items()},
             str(out / f"{fname}.safetensors"),
         )
         g_in, g_out = golden[fname]
@@ -188,11 +192,12 @@ def write_artifact(
         functions=functions,
         files={name: sha256(out / name) for name in sorted(files)},
         robot=fields.robot,
+        safety=fields.safety,
         cameras=fields.cameras,
         chunking=fields.chunking,
     )
     text = to_json(manifest)
-    from_json(text)  # the writer refuses what the loader would refuse
+    from_json(text, str(out / MANIFEST_FILE))  # the writer refuses what the loader would refuse
     (out / MANIFEST_FILE).write_text(text)
     return manifest
 

@@ -42,7 +42,8 @@ class FakeClock:
     """Manual time for tests and as-fast-as-possible sim runs.
 
     `sleep_until` jumps to the deadline; `advance` models compute time (a test injects how long a
-    policy call "took").
+    policy call "took"). Real compute does not move it, so runs are reproducible whatever the
+    CPU's load; `runtime.loop` times the real compute on the wall clock beside it.
     """
 
     def __init__(self, start: float = 0.0):

@@ -4,7 +4,13 @@ Scheduling is deadline based: tick k is due at `start + k * control_dt` on the s
 compute time never accumulates into drift (a `sleep(dt)` loop runs slow by its own compute).
 A tick that finishes after the next deadline is a miss; the loop then skips to the first future
 deadline instead of bursting to catch up, because stale back-to-back commands help no robot.
-Latency (wake to command sent) and wake jitter are logged per tick with p50/p99. A policy that
+Latency (wake to command sent) and wake jitter are logged per tick with p50/p99 on the loop's
+clock, which is what the deadlines see. The tick's compute time is logged too, always on the
+wall clock (`time.perf_counter`): under a `FakeClock` (tests, sim runs as fast as physics
+allows) the loop's clock does not advance while the policy computes, so its latency reads only
+the compute a test injects (`FakeClock.advance`), and `compute` is what the tick really cost on
+this CPU, the number that says whether the loop would hold its rate on a robot. On
+`MonotonicClock` the two agree. A policy that
 raises sends the robot to DAMPING and the loop keeps commanding it, rather than dying with the
 last target latched in the motors.
 """
@@ -13,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from collections.abc import Callable, Mapping
 from typing import Protocol
 
@@ -48,7 +55,8 @@ class Policy(Protocol):
 class LoopLog:
     """Per-tick timing and what safety did; `p50`/`p99` of latency in seconds."""
 
-    latency: list[float] = dataclasses.field(default_factory=list)  # wake -> sent
+    latency: list[float] = dataclasses.field(default_factory=list)  # wake -> sent, loop clock
+    compute: list[float] = dataclasses.field(default_factory=list)  # wake -> sent, wall clock
     jitter: list[float] = dataclasses.field(default_factory=list)  # wake - deadline
     modes: list[Mode] = dataclasses.field(default_factory=list)
     commands: list[JointCommand] = dataclasses.field(default_factory=list)
@@ -61,10 +69,11 @@ class LoopLog:
         return float(np.percentile(values, q)) if values else float("nan")
 
     def summary(self) -> dict[str, float]:
-        """Latency and jitter percentiles [ms], misses and ticks, for logs and benchmarks."""
+        """Latency, compute and jitter percentiles [ms], misses and ticks, for logs and
+        benchmarks (`compute_*` is wall time whatever the clock)."""
         ms = {
             f"{of}_p{q}_ms": 1e3 * self.percentile(q, of)
-            for of in ("latency", "jitter")
+            for of in ("latency", "compute", "jitter")
             for q in (50, 99)
         }
         return {
@@ -90,6 +99,7 @@ class ControlLoop:
       operator: tick input (e-stop, stand up, start policy, reset).
       commands: the high-level command source; `gate_command` replaces a stale one.
       keep_commands: log every JointCommand (tests, replays); off for long runs.
+      timer: the wall clock that times each tick's compute (`LoopLog.compute`).
     """
 
     def __init__(
@@ -102,9 +112,11 @@ class ControlLoop:
         commands: CommandSource,
         *,
         keep_commands: bool = False,
+        timer: Callable[[], float] = time.perf_counter,
     ):
         self.driver, self.policy, self.safety, self.clock = driver, policy, safety, clock
         self.operator, self.commands, self.keep_commands = operator, commands, keep_commands
+        self.timer = timer
         self.state = initial_state(len(safety.q_min), clock.now())
         self.log = LoopLog()
         self._ticks = 0
@@ -152,12 +164,13 @@ class ControlLoop:
             deadline += math.ceil((now - deadline) / dt) * dt
         for _ in range(ticks):
             self.clock.sleep_until(deadline)
-            wake = self.clock.now()
+            wake, wall = self.clock.now(), self.timer()
             self.tick()
-            sent = self.clock.now()
+            sent, wall_sent = self.clock.now(), self.timer()
             self.driver.step()
             done = self.clock.now()
             self.log.latency.append(sent - wake)
+            self.log.compute.append(wall_sent - wall)
             self.log.jitter.append(wake - deadline)
             deadline += dt
             if done > deadline:

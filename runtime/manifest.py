@@ -4,8 +4,10 @@
 exported (function blobs, their inputs and outputs with a symbolic batch dim), from which build
 (git commit, config hash, jax/jaxlib, serialization and calling-convention versions, platforms),
 for which robot (joint names in policy order, the Unitree SDK motor order and the index map
-between them, default pose, action scale, limits, gains, control dt), with which cameras and
-action chunking. Parsing is strict: every field is type-checked against these dataclasses and a
+between them, default pose, action scale, limits, gains, control dt), within which deploy limits
+(`safety`: the joint position / speed / torque limits, the target step per tick, the tilt and
+trunk-height limits the safety layer enforces, chosen by the exporter, never by deploy code),
+with which cameras and action chunking. Parsing is strict: every field is type-checked against these dataclasses and a
 bad value raises `ArtifactError` naming the file and the dotted field path, so a broken artifact
 fails at load and never at the first control tick.
 
@@ -20,11 +22,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import types
 import typing
 from typing import Any, Literal
 
-SCHEMA_VERSION = 1
+# 2: the `safety` section (schema 1 had none; its artifacts are refused with a re-export hint).
+SCHEMA_VERSION = 2
 MANIFEST_FILE = "manifest.json"
 CARRY_PREFIX = "carry/"
 
@@ -103,6 +107,34 @@ class RobotSpec:
 
 
 @dataclasses.dataclass(frozen=True)
+class SafetySpec:
+    """The deploy limits an artifact was exported with, policy joint order: what
+    `runtime.safety.SafetyConfig.from_manifest` enforces. Every joint limit lies within the
+    robot's own (`RobotSpec`: its MJCF range, rated speed and effort), so a safety section can
+    only tighten what the hardware allows.
+
+    Attributes:
+      q_min, q_max: joint targets are clamped to [q_min, q_max] [rad].
+      dq_max: joint speed targets are clamped to it, and a measured speed over the safety
+        layer's `overspeed` x dq_max damps [rad/s].
+      tau_max: the PD torque a target may ask for at the measured state [N m].
+      max_target_step: largest change of a joint target per control tick [rad] (LeRobot's
+        `max_relative_target`).
+      max_tilt: trunk z axis to world z angle beyond which the robot damps [rad].
+      min_base_height: trunk height (the state estimator's) under the policy below which the
+        robot damps, as a fall [m]; None: the artifact asks for no height rule.
+    """
+
+    q_min: tuple[float, ...]
+    q_max: tuple[float, ...]
+    dq_max: tuple[float, ...]
+    tau_max: tuple[float, ...]
+    max_target_step: float
+    max_tilt: float
+    min_base_height: float | None
+
+
+@dataclasses.dataclass(frozen=True)
 class CameraSpec:
     """One camera input: image = (uint8 / 255 - mean) / std, channels RGB, (H, W, 3)."""
 
@@ -138,6 +170,7 @@ class Manifest:
     functions: dict[str, FunctionSpec]
     files: dict[str, str]  # every file of the artifact but the manifest -> sha256 hex
     robot: RobotSpec | None = None
+    safety: SafetySpec | None = None  # required with a robot section (`check_safety`)
     cameras: tuple[CameraSpec, ...] = ()
     chunking: ChunkSpec | None = None
 
@@ -156,10 +189,11 @@ def from_json(text: str, file: str = MANIFEST_FILE) -> Manifest:
         raise ArtifactError(file, "<root>", "must be a JSON object")
     version = raw.get("schema_version")
     if version != SCHEMA_VERSION:
+        hint = " (schema 1 has no safety section: re-export the artifact)" if version == 1 else ""
         raise ArtifactError(
             file,
             "schema_version",
-            f"unknown schema {version!r}; this runtime reads {SCHEMA_VERSION}",
+            f"unknown schema {version!r}; this runtime reads {SCHEMA_VERSION}{hint}",
         )
     manifest = _parse(Manifest, raw, file, "")
     _check_consistency(manifest, file)
@@ -244,6 +278,11 @@ def _check_consistency(m: Manifest, file: str) -> None:
                 raise ArtifactError(file, f"functions.{fname}.{role}", f"{ref!r} not in files")
     if m.robot is not None:
         check_robot(m.robot, file)
+        if m.safety is None:
+            raise ArtifactError(file, "safety", "missing: an artifact for a robot needs its limits")
+        check_safety(m.safety, m.robot, file)
+    elif m.safety is not None:
+        raise ArtifactError(file, "safety", "needs a robot section to check its limits against")
     c = m.chunking
     if c is not None and not 0 < c.action_steps <= c.chunk_size:
         raise ArtifactError(file, "chunking.action_steps", "must be in [1, chunk_size]")
@@ -273,3 +312,43 @@ def check_robot(r: RobotSpec, file: str = MANIFEST_FILE) -> None:
         raise ArtifactError(file, "robot.q_min", "must be below q_max for every joint")
     if r.control_dt <= 0:
         raise ArtifactError(file, "robot.control_dt", "must be > 0")
+
+
+def check_safety(s: SafetySpec, r: RobotSpec, file: str = MANIFEST_FILE) -> None:
+    """Every limit finite (JSON admits NaN, and a NaN bound disables a clamp), one entry per
+    joint, and within the robot's own limits; thresholds in their physical ranges."""
+    n = len(r.policy_joints)
+    for name in ("q_min", "q_max", "dq_max", "tau_max"):
+        values = getattr(s, name)
+        if len(values) != n:
+            raise ArtifactError(file, f"safety.{name}", f"needs {n} entries (one per policy joint)")
+        for i, v in enumerate(values):
+            if not math.isfinite(v):
+                raise ArtifactError(file, f"safety.{name}[{i}]", f"must be finite, got {v}")
+    for i, (lo, hi, rlo, rhi) in enumerate(zip(s.q_min, s.q_max, r.q_min, r.q_max, strict=True)):
+        joint = r.policy_joints[i]
+        if lo < rlo or lo >= hi:
+            raise ArtifactError(
+                file, f"safety.q_min[{i}]", f"{lo} for {joint} outside [{rlo}, q_max {hi})"
+            )
+        if hi > rhi:
+            raise ArtifactError(
+                file, f"safety.q_max[{i}]", f"{hi} for {joint} above the robot's {rhi}"
+            )
+    for name in ("dq_max", "tau_max"):
+        for i, (v, rv) in enumerate(zip(getattr(s, name), getattr(r, name), strict=True)):
+            if not 0 < v <= rv:
+                raise ArtifactError(
+                    file, f"safety.{name}[{i}]", f"{v} for {r.policy_joints[i]} outside (0, {rv}]"
+                )
+    # A step over the widest joint range would clamp nothing.
+    widest = max(hi - lo for lo, hi in zip(s.q_min, s.q_max, strict=True))
+    if not 0 < s.max_target_step <= widest:
+        raise ArtifactError(
+            file, "safety.max_target_step", f"{s.max_target_step} rad outside (0, {widest:.3f}]"
+        )
+    if not 0 < s.max_tilt <= math.pi / 2:  # beyond 90 degrees the trunk is upside down
+        raise ArtifactError(file, "safety.max_tilt", f"{s.max_tilt} rad outside (0, pi/2]")
+    h = s.min_base_height
+    if h is not None and not (math.isfinite(h) and 0 <= h < 2.0):
+        raise ArtifactError(file, "safety.min_base_height", f"{h} m outside [0, 2)")

@@ -15,7 +15,7 @@ from typing import Protocol
 import numpy as np
 
 from envs import robot
-from runtime.manifest import RobotSpec
+from runtime.manifest import RobotSpec, SafetySpec
 
 POLICY_JOINTS = robot.LEG_JOINTS + robot.ARM_JOINTS
 # unitree_legged_sdk quadruped.h: FR_0 = 0 (hip), FR_1 (thigh), FR_2 (calf), FL_0 = 3, ... RL_2 = 11.
@@ -96,6 +96,21 @@ def robot_spec(
         kd=tuple(float(x) for x in kd),
         control_dt=float(control_dt),
     )
+
+
+def safety_spec(
+    max_target_step: float, max_tilt: float, min_base_height: float | None
+) -> SafetySpec:
+    """The manifest's safety section: the joint limits of `envs.robot` (the robot's own: MJCF
+    ranges, rated speeds, efforts) and the exporter's thresholds."""
+    lim = joint_limits()
+    floats = lambda a: tuple(float(x) for x in a)  # noqa: E731
+    return SafetySpec(
+        q_min=floats(lim.q_min), q_max=floats(lim.q_max), dq_max=floats(lim.dq_max),
+        tau_max=floats(lim.tau_max), max_target_step=float(max_target_step),
+        max_tilt=float(max_tilt),
+        min_base_height=None if min_base_height is None else float(min_base_height),
+    )  # fmt: skip
 
 
 @dataclasses.dataclass(frozen=True)

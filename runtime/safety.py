@@ -10,24 +10,30 @@ the robot sinks slowly instead of collapsing or thrashing). Rules, each a pure f
   within one control period of crossing the limit.
 - tilt beyond `max_tilt` (walk-these-ways' tilt stop), a joint over `overspeed` x its speed limit,
   or a non-finite state -> DAMPING.
+- under the policy, a trunk below `min_base_height` (a fall; the height of the state estimator)
+  -> DAMPING. Not in STAND_UP: a robot rises from lying lower than that.
 - a non-finite policy output -> DAMPING (never clamped into something that looks valid).
 - targets are clamped to a maximum step per tick (LeRobot's `max_relative_target`), to the torque
   the PD law may ask for at the measured state (|kp (q* - q) + kd (dq* - dq) + tau| <= tau_max),
   and to the joint range; dq targets to the speed limits and feed-forward torque to the effort.
 - a stale high-level command -> its twist fields zeroed, everything else held at the last fresh
   value (`gate_command`).
+
+The limits come from the artifact (`SafetyConfig.from_manifest`: its `safety` section, written by
+the exporter), so no deploy script hard-codes them; an override may tighten them, never loosen.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import enum
+import functools
 from collections.abc import Mapping
 
 import numpy as np
 
-from runtime.manifest import RobotSpec
-from runtime.robot_io import JointCommand, RobotState
+from runtime.manifest import MANIFEST_FILE, ArtifactError, Manifest, RobotSpec
+from runtime.robot_io import POLICY_JOINTS, JointCommand, RobotState, index_map
 
 
 class Mode(enum.IntEnum):
@@ -39,7 +45,7 @@ class Mode(enum.IntEnum):
 
 @dataclasses.dataclass(frozen=True)
 class SafetyConfig:
-    """Limits in policy joint order (from the artifact's `RobotSpec`) and the rule thresholds."""
+    """Limits in the runtime's policy joint order (`POLICY_JOINTS`) and the rule thresholds."""
 
     q_min: tuple[float, ...]
     q_max: tuple[float, ...]
@@ -58,6 +64,7 @@ class SafetyConfig:
     overspeed: float = 1.2  # measured |dq| above overspeed * dq_max -> damping
     reset_speed: float = 0.2  # rad/s: all joints slower than this to leave DAMPING
     zero_on_stale: tuple[str, ...] = ("twist",)  # command fields zeroed when stale; others hold
+    min_base_height: float | None = None  # m: a lower trunk under the policy -> damping
 
     def __post_init__(self):
         n = len(self.q_min)
@@ -77,12 +84,61 @@ class SafetyConfig:
 
     @classmethod
     def for_robot(cls, spec: RobotSpec, **overrides) -> SafetyConfig:
-        """Limits, pose and gains of an artifact; stand-up and damping use its trained gains."""
-        return cls(
-            q_min=spec.q_min, q_max=spec.q_max, dq_max=spec.dq_max, tau_max=spec.tau_max,
-            default_pose=spec.default_pose, stand_kp=spec.kp, stand_kd=spec.kd,
-            damping_kd=spec.kd, control_dt=spec.control_dt, **overrides,
-        )  # fmt: skip
+        """The robot's own limits, pose and gains (stand-up and damping use its trained gains),
+        reordered by name from the spec's joint order to the runtime's (`POLICY_JOINTS`).
+        An artifact's deploy limits are `from_manifest`'s."""
+        fields = {"q_min": spec.q_min, "q_max": spec.q_max, "dq_max": spec.dq_max,
+                  "tau_max": spec.tau_max, "default_pose": spec.default_pose,
+                  "stand_kp": spec.kp, "stand_kd": spec.kd, "damping_kd": spec.kd}  # fmt: skip
+        fields = {k: _runtime_order(spec.policy_joints, v) for k, v in fields.items()}
+        return cls(**{**fields, "control_dt": spec.control_dt, **overrides})
+
+    @classmethod
+    def from_manifest(
+        cls, manifest: Manifest, where: str = MANIFEST_FILE, **overrides
+    ) -> SafetyConfig:
+        """The artifact's limits (`safety` section) with its pose and gains (`robot`).
+
+        Args:
+          where: the manifest's path, for errors.
+          overrides: other `SafetyConfig` fields (stand-up time, watchdogs); a limit of the
+            manifest may be overridden only by a tighter one.
+        Raises:
+          ArtifactError: no robot or safety section.
+          ValueError: an override that loosens a limit of the artifact.
+        """
+        if manifest.robot is None or manifest.safety is None:
+            missing = "robot" if manifest.robot is None else "safety"
+            raise ArtifactError(where, missing, "missing: the safety layer needs the limits")
+        s = manifest.safety
+        per_joint = functools.partial(_runtime_order, manifest.robot.policy_joints)
+        limits = {
+            "q_min": per_joint(s.q_min), "q_max": per_joint(s.q_max),
+            "dq_max": per_joint(s.dq_max), "tau_max": per_joint(s.tau_max),
+            "max_target_step": s.max_target_step, "max_tilt": s.max_tilt,
+            "min_base_height": s.min_base_height,
+        }  # fmt: skip
+        for name, value in overrides.items():
+            if name in limits and _loosens(name, value, limits[name]):
+                raise ValueError(
+                    f"SafetyConfig override {name}={value} loosens the limit of {where} "
+                    f"(safety.{name} = {limits[name]})"
+                )
+        return cls.for_robot(manifest.robot, **{**limits, **overrides})
+
+
+def _runtime_order(joints: tuple[str, ...], values) -> tuple[float, ...]:
+    """A per-joint tuple in `joints` order -> the runtime's `POLICY_JOINTS` order, by name."""
+    return tuple(float(x) for x in np.asarray(values, float)[index_map(joints, POLICY_JOINTS)])
+
+
+def _loosens(name: str, value, limit) -> bool:
+    """Whether `value` for field `name` allows more than the artifact's `limit`."""
+    if name == "min_base_height":
+        return limit is not None and (value is None or value < limit)
+    lower_bound = name == "q_min"  # a lower bound loosens downwards, every other limit upwards
+    v, lim = np.asarray(value, float), np.asarray(limit, float)
+    return bool(v.shape != lim.shape or np.any(v < lim if lower_bound else v > lim))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -144,6 +200,18 @@ def state_fault(cfg: SafetyConfig, rs: RobotState, now: float) -> str | None:
     return None
 
 
+def fall_fault(cfg: SafetyConfig, rs: RobotState) -> str | None:
+    """Why the policy must stop because the trunk fell below `min_base_height`, or None."""
+    if cfg.min_base_height is None:
+        return None
+    if rs.base_pos is None:
+        return "no trunk height estimate (the min_base_height rule needs base_pos)"
+    z = float(np.asarray(rs.base_pos)[2])
+    if not z >= cfg.min_base_height:  # NaN fails too
+        return f"trunk height {z:.3f} m < {cfg.min_base_height:.3f} m"
+    return None
+
+
 def policy_fault(out: PolicyOutput) -> str | None:
     arrays = [out.q, out.kp, out.kd, np.atleast_1d(out.gripper)]
     arrays += [a for a in (out.dq, out.tau) if a is not None]
@@ -165,6 +233,8 @@ def update_mode(
     if op.estop:
         return st if st.mode == Mode.DAMPING else to(Mode.DAMPING, "e-stop")
     fault = state_fault(cfg, rs, now)
+    if st.mode == Mode.POLICY and fault is None:
+        fault = fall_fault(cfg, rs)
     if st.mode in (Mode.STAND_UP, Mode.POLICY) and fault is not None:
         return to(Mode.DAMPING, fault)
     if st.mode == Mode.PASSIVE and op.stand_up and fault is None:

@@ -68,6 +68,7 @@ def _fields(**kw):
         config_hash="c" * 64,
         entry="step",
         robot=robot_io.robot_spec((300.0,) * 12 + (400.0,) * 6, (6.0,) * 12 + (40.0,) * 6, 0.02),
+        safety=robot_io.safety_spec(max_target_step=0.04, max_tilt=1.0, min_base_height=0.2),
         chunking=ChunkSpec(
             chunk_size=20,
             action_steps=10,
@@ -175,6 +176,49 @@ def test_unknown_schema(copy):
     _raises(copy, MANIFEST_FILE, "schema_version")
 
 
+def test_schema_1_asks_for_a_re_export(copy):
+    def edit(m):
+        m.update(schema_version=1)
+        m.pop("safety")
+
+    _edit_manifest(copy, edit)
+    assert "re-export" in str(_raises(copy, MANIFEST_FILE, "schema_version"))
+
+
+def test_safety_section_round_trips(good):
+    from runtime.safety import SafetyConfig
+
+    m = runtime.load(good).manifest
+    assert m.safety == _fields().safety
+    cfg = SafetyConfig.from_manifest(m)
+    assert (cfg.max_target_step, cfg.max_tilt, cfg.min_base_height) == (0.04, 1.0, 0.2)
+    np.testing.assert_allclose(cfg.dq_max, m.safety.dq_max)
+
+
+def test_zero_dimensional_weights_round_trip(tmp_path):
+    """A scalar weight (shape ()) is stored as shape () and reloads as a scalar argument."""
+
+    def scaled(params, inputs):
+        return {"y": params["scale"] * inputs["x"] + params["bias"][0]}
+
+    w = {"scale": np.array(2.5, np.float32), "bias": np.array([0.5], np.float32)}
+    (b,) = export.symbolic_shape("B")
+    p_specs = {k: jax.ShapeDtypeStruct(v.shape, v.dtype) for k, v in w.items()}
+    exp = export.export(jax.jit(scaled), platforms=("cpu",))(
+        p_specs, {"x": jax.ShapeDtypeStruct((b, 3), jnp.float32)}
+    )
+    x = np.arange(6, dtype=np.float32).reshape(2, 3)
+    golden = {"step": ({"x": x}, {"y": 2.5 * x + 0.5})}
+    d = tmp_path / "scalar"
+    m = write_artifact(d, {"step": exp}, {"step": w}, _fields(), golden)
+    assert {t.name: t.shape for t in m.functions["step"].params} == {"scale": (), "bias": (1,)}
+    art = load(d, platform="cpu")
+    from safetensors.numpy import load_file
+
+    assert load_file(str(d / "step.safetensors"))["scale"].shape == ()
+    np.testing.assert_allclose(art({"x": x[:1]})["y"], 2.5 * x[:1] + 0.5)
+
+
 def test_platform_not_exported(copy):
     _raises(copy, MANIFEST_FILE, "build.platforms", platform="rocm")
 
@@ -280,6 +324,21 @@ def test_garbage_blob(copy):
         (lambda m: m.update(colour="red"), "colour"),
         (lambda m: m["chunking"].update(action_steps=50), "chunking.action_steps"),
         (lambda m: m["chunking"].update(ensemble_coeff=0.01), "chunking.ensemble_coeff"),
+        (lambda m: m.pop("safety"), "safety"),
+        (lambda m: m["safety"].pop("dq_max"), "safety.dq_max"),
+        (lambda m: m["safety"].pop("max_target_step"), "safety.max_target_step"),
+        (lambda m: m["safety"]["tau_max"].pop(), "safety.tau_max"),
+        (lambda m: m["safety"]["tau_max"].__setitem__(3, 1e4), "safety.tau_max[3]"),
+        (lambda m: m["safety"]["dq_max"].__setitem__(14, -1.0), "safety.dq_max[14]"),
+        (lambda m: m["safety"]["dq_max"].__setitem__(2, float("nan")), "safety.dq_max[2]"),
+        (lambda m: m["safety"]["q_max"].__setitem__(1, 9.0), "safety.q_max[1]"),
+        (lambda m: m["safety"]["q_min"].__setitem__(12, -9.0), "safety.q_min[12]"),
+        (lambda m: m["safety"]["q_min"].__setitem__(0, 0.8), "safety.q_min[0]"),  # above q_max
+        (lambda m: m["safety"].update(max_target_step=0.0), "safety.max_target_step"),
+        (lambda m: m["safety"].update(max_target_step=float("inf")), "safety.max_target_step"),
+        (lambda m: m["safety"].update(max_tilt=2.0), "safety.max_tilt"),
+        (lambda m: m["safety"].update(min_base_height=-0.1), "safety.min_base_height"),
+        (lambda m: m["safety"].update(min_base_height="low"), "safety.min_base_height"),
         (
             lambda m: m["functions"]["step"]["inputs"][0].update(shape=["B", 1.5]),
             "functions.step.inputs[0].shape[1]",

@@ -4,6 +4,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import time
 
 import numpy as np
 import pytest
@@ -15,14 +16,11 @@ from runtime.loop import ControlLoop
 from runtime.safety import Mode, Operator, PolicyOutput, SafetyConfig
 
 N = len(robot_io.POLICY_JOINTS)
-KP = (300.0,) * 12 + (400.0,) * 6
-KD = (6.0,) * 12 + (40.0,) * 6
-DT = 0.02
 
 
 @pytest.fixture(scope="module")
-def cfg():
-    return SafetyConfig.for_robot(robot_io.robot_spec(KP, KD, DT), stand_up_seconds=0.5)
+def cfg(robot_spec):
+    return SafetyConfig.for_robot(robot_spec, stand_up_seconds=0.5)
 
 
 class RecordingDriver:
@@ -53,9 +51,11 @@ class RecordingDriver:
 
 
 class HoldPolicy:
-    """Holds the default pose with the trained gains; optionally burns (fake) compute time."""
+    """Holds the default pose with the trained gains (`cfg`'s stand-up gains); optionally burns
+    (fake) compute time."""
 
-    def __init__(self, clock=None, compute=lambda k: 0.0):
+    def __init__(self, cfg, clock=None, compute=lambda k: 0.0):
+        self.kp, self.kd = np.asarray(cfg.stand_kp), np.asarray(cfg.stand_kd)
         self.clock, self.compute, self.calls, self.resets = clock, compute, 0, 0
 
     def reset(self):
@@ -65,9 +65,7 @@ class HoldPolicy:
         if self.clock is not None:
             self.clock.advance(self.compute(self.calls))
         self.calls += 1
-        return PolicyOutput(
-            q=robot_io.default_pose(), kp=np.asarray(KP), kd=np.asarray(KD), gripper=0.04
-        )
+        return PolicyOutput(q=robot_io.default_pose(), kp=self.kp, kd=self.kd, gripper=0.04)
 
 
 def engage(cfg):
@@ -83,26 +81,63 @@ def fresh_command(clock):
 def test_no_drift_with_compute_time(cfg):
     clock = FakeClock(100.0)
     driver = RecordingDriver(clock)
-    policy = HoldPolicy(clock, compute=lambda k: 0.007)  # 7 ms per policy call
+    policy = HoldPolicy(cfg, clock, compute=lambda k: 0.007)  # 7 ms per policy call
     loop = ControlLoop(driver, policy, cfg, clock, engage(cfg), fresh_command(clock))
     log = loop.run(100)
     assert log.misses == 0 and policy.calls > 50 and policy.resets == 1
     # Ticks wake exactly on the grid start + k dt, however long each one computed.
-    np.testing.assert_allclose(driver.wakes, 100.0 + DT * np.arange(100), atol=1e-9)
+    np.testing.assert_allclose(driver.wakes, 100.0 + cfg.control_dt * np.arange(100), atol=1e-9)
     assert log.p50 == pytest.approx(0.007) and log.p99 == pytest.approx(0.007)
     summary = log.summary()
     assert summary["latency_p99_ms"] == pytest.approx(7.0) and summary["ticks"] == 100
     assert max(log.jitter) == pytest.approx(0.0, abs=1e-9)
 
 
+def test_compute_time_is_measured_under_a_fake_clock(cfg):
+    """A fake clock stands still while the policy computes, so latency on it reads 0; the loop's
+    `compute` log reads what each tick really took on the wall clock."""
+    clock = FakeClock()
+
+    class Slow(HoldPolicy):
+        def __call__(self, state, cmd):
+            time.sleep(0.003)  # sleeps at least this long, never less
+            return super().__call__(state, cmd)
+
+    driver = RecordingDriver(clock)
+    loop = ControlLoop(driver, Slow(cfg), cfg, clock, engage(cfg), fresh_command(clock))
+    log = loop.run(60)
+    policy = np.array([m == Mode.POLICY for m in log.modes])
+    assert policy.sum() > 20 and len(log.compute) == 60
+    assert max(log.latency) == 0.0  # the fake clock saw no compute ...
+    compute = np.asarray(log.compute)
+    assert np.all(compute[policy] >= 0.003)  # ... the wall clock did
+    assert np.median(compute[~policy]) < 0.003  # stand-up ticks do not call the policy
+    summary = log.summary()
+    assert summary["compute_p99_ms"] >= 3.0 and summary["latency_p99_ms"] == 0.0
+
+
+def test_compute_time_reads_the_loop_timer(cfg):
+    """Each tick reads the timer at wake and at send: a timer stepping 2 ms per read gives
+    2 ms per tick, on any clock."""
+    clock = FakeClock()
+    reads = iter(0.002 * np.arange(1000))
+    loop = ControlLoop(RecordingDriver(clock), HoldPolicy(cfg), cfg, clock, engage(cfg),
+                       fresh_command(clock), timer=lambda: float(next(reads)))  # fmt: skip
+    log = loop.run(30)
+    np.testing.assert_allclose(log.compute, 0.002, atol=1e-12)
+    assert log.summary()["compute_p50_ms"] == pytest.approx(2.0)
+
+
 def test_overrun_counts_a_miss_and_skips_without_bursting(cfg):
     clock = FakeClock()
     driver = RecordingDriver(clock)
-    policy = HoldPolicy(clock, compute=lambda k: 0.05 if k == 30 else 0.001)  # one 2.5-period call
+    policy = HoldPolicy(
+        cfg, clock, compute=lambda k: 0.05 if k == 30 else 0.001
+    )  # one 2.5-period call
     loop = ControlLoop(driver, policy, cfg, clock, engage(cfg), fresh_command(clock))
     log = loop.run(120)
     assert log.misses == 1
-    k = np.array(driver.wakes) / DT
+    k = np.array(driver.wakes) / cfg.control_dt
     np.testing.assert_allclose(k, np.round(k), atol=1e-6)  # every wake still on the grid
     gaps = np.round(np.diff(k)).astype(int)
     assert sorted(set(gaps)) == [1, 3] and (gaps == 3).sum() == 1  # skipped 2 deadlines, no burst
@@ -112,7 +147,7 @@ def test_overrun_counts_a_miss_and_skips_without_bursting(cfg):
 def test_stale_driver_damps_within_one_period(cfg):
     clock = FakeClock()
     driver = RecordingDriver(clock)
-    loop = ControlLoop(driver, HoldPolicy(), cfg, clock, engage(cfg), fresh_command(clock))
+    loop = ControlLoop(driver, HoldPolicy(cfg), cfg, clock, engage(cfg), fresh_command(clock))
     loop.run(40)
     assert loop.state.mode == Mode.POLICY
     driver.alive = False  # no state arrives after the last one of that run
@@ -120,7 +155,7 @@ def test_stale_driver_damps_within_one_period(cfg):
     loop.run(5)
     first = next(i for i, m in enumerate(loop.log.modes) if m == Mode.DAMPING)
     became_stale = last_state + cfg.max_state_age
-    assert 0 < driver.wakes[first + 1] - became_stale <= DT  # +1: the observe() above
+    assert 0 < driver.wakes[first + 1] - became_stale <= cfg.control_dt  # +1: the observe() above
     assert "stale" in loop.log.reasons[0] and not driver.sent[first].kp.any()
 
 
@@ -134,7 +169,7 @@ def test_policy_exception_damps_and_the_loop_goes_on(cfg):
             return super().__call__(state, cmd)
 
     driver = RecordingDriver(clock)
-    loop = ControlLoop(driver, Crashing(), cfg, clock, engage(cfg), fresh_command(clock))
+    loop = ControlLoop(driver, Crashing(cfg), cfg, clock, engage(cfg), fresh_command(clock))
     log = loop.run(60)
     assert len(driver.sent) == 60 and log.modes[-1] == Mode.DAMPING
     assert log.reasons == ["policy raised FloatingPointError: overflow in the actor"]
@@ -153,7 +188,7 @@ def test_stale_high_level_command_is_zeroed(cfg):
 
     fresh_until = 1.0
     source = lambda: ({"twist": np.ones(3)}, min(clock.now(), fresh_until))  # noqa: E731
-    loop = ControlLoop(RecordingDriver(clock), Spy(), cfg, clock, engage(cfg), source)
+    loop = ControlLoop(RecordingDriver(clock), Spy(cfg), cfg, clock, engage(cfg), source)
     log = loop.run(100)
     assert seen[0].tolist() == [1, 1, 1] and seen[-1].tolist() == [0, 0, 0]
     assert log.stale_commands > 0 and loop.state.mode == Mode.POLICY
@@ -162,7 +197,6 @@ def test_stale_high_level_command_is_zeroed(cfg):
 def test_monotonic_clock_holds_the_rate(cfg):
     """Real time: 25 ticks at 100 Hz end on schedule (deadline scheduling, not sleep(dt))."""
     import dataclasses
-    import time
 
     fast = dataclasses.replace(cfg, control_dt=0.01)
     clock = MonotonicClock()
@@ -173,7 +207,9 @@ def test_monotonic_clock_holds_the_rate(cfg):
             return super().__call__(state, cmd)
 
     always = lambda k, now: Operator(stand_up=k == 0, start_policy=True)  # noqa: E731
-    loop = ControlLoop(RecordingDriver(clock), Busy(), fast, clock, always, fresh_command(clock))
+    loop = ControlLoop(
+        RecordingDriver(clock), Busy(fast), fast, clock, always, fresh_command(clock)
+    )
     t0 = time.monotonic()
     log = loop.run(25)
     elapsed = time.monotonic() - t0
@@ -187,7 +223,7 @@ def test_sim_stand_up_and_hold(cfg):
     """The loop on C MuJoCo: stand up, run the policy, the robot stands at its height."""
     clock = FakeClock()
     driver = MujocoDriver(clock=clock)
-    loop = ControlLoop(driver, HoldPolicy(), cfg, clock, engage(cfg), fresh_command(clock))
+    loop = ControlLoop(driver, HoldPolicy(cfg), cfg, clock, engage(cfg), fresh_command(clock))
     log = loop.run(150)  # 3 s
     assert log.misses == 0 and not log.reasons, log.reasons
     assert log.modes[-1] == Mode.POLICY

@@ -18,20 +18,24 @@ from runtime.policy import ArtifactPolicy, camera_input
 from runtime.safety import Mode, Operator, SafetyConfig
 
 N = len(robot_io.POLICY_JOINTS)
-KP = (300.0,) * 12 + (400.0,) * 6
-KD = (6.0,) * 12 + (40.0,) * 6
-DT = 0.02
 # The artifact's policy order: arm first, then legs (a reordering the runtime must undo by name).
 ORDER = np.r_[12:18, 0:12]
+LIMITS = ("q_min", "q_max", "dq_max", "tau_max")
 
 
-def _permuted_spec():
-    spec = robot_io.robot_spec(KP, KD, DT)
+def _permuted(spec, safety):
+    """The robot and safety sections in ORDER (the arm's joint limits tightened a little, so a
+    limit read in the wrong order shows)."""
     joints = tuple(np.array(spec.policy_joints)[ORDER])
     per = {f: tuple(np.array(getattr(spec, f))[ORDER].tolist()) for f in
-           ("default_pose", "action_scale", "q_min", "q_max", "dq_max", "tau_max", "kp", "kd")}  # fmt: skip
+           ("default_pose", "action_scale", *LIMITS, "kp", "kd")}  # fmt: skip
     sdk = tuple(int(i) for i in robot_io.index_map(joints, spec.sdk_joints))
-    return dataclasses.replace(spec, policy_joints=joints, policy_to_sdk=sdk, **per)
+    tight = np.where(np.arange(N) < 6, 0.9, 1.0)  # the arm: first in ORDER
+    lim = {f: tuple((np.array(getattr(safety, f))[ORDER] * tight).tolist()) for f in LIMITS}
+    return (
+        dataclasses.replace(spec, policy_joints=joints, policy_to_sdk=sdk, **per),
+        dataclasses.replace(safety, **lim),
+    )
 
 
 def step(params, inputs):
@@ -50,9 +54,9 @@ def init(params, inputs):
     return {"carry/count": jnp.full((1, 1), 100.0)}
 
 
-def _write(directory, omit=()):
+def _write(directory, robot_spec, omit=()):
     """Export `step` (minus the outputs in `omit`) and `init`, write and load the artifact."""
-    spec = _permuted_spec()
+    spec, safety = _permuted(robot_spec, robot_io.safety_spec(0.05, 0.8, 0.3))
     w = {"default": np.array(spec.default_pose, np.float32), "kp": np.array(spec.kp, np.float32),
          "kd": np.array(spec.kd, np.float32)}  # fmt: skip
 
@@ -70,14 +74,14 @@ def _write(directory, omit=()):
     golden = {"step": (g_in, {k: np.asarray(v) for k, v in step_fn(w, g_in).items()}),
               "init": ({}, {k: np.asarray(v) for k, v in init(w, {}).items()})}  # fmt: skip
     fields = ArtifactFields(kind="wbc", name="hold", git_commit="0" * 40, config_hash="0" * 64,
-                            entry="step", robot=spec)  # fmt: skip
+                            entry="step", robot=spec, safety=safety)  # fmt: skip
     write_artifact(directory, exp, {"step": w, "init": w}, fields, golden)
     return load(directory)
 
 
 @pytest.fixture(scope="module")
-def art(tmp_path_factory):
-    return _write(tmp_path_factory.mktemp("policy") / "hold")
+def art(tmp_path_factory, robot_spec):
+    return _write(tmp_path_factory.mktemp("policy") / "hold", robot_spec)
 
 
 def _state():
@@ -88,11 +92,11 @@ def _state():
     )  # fmt: skip
 
 
-def test_outputs_in_runtime_order_with_commands_and_carry(art):
+def test_outputs_in_runtime_order_with_commands_and_carry(art, gains):
     policy = ArtifactPolicy(art)
     out = policy(_state(), {"twist": np.array([0.5, 0.0, 0.0])})
     np.testing.assert_allclose(out.q, robot_io.default_pose() + 0.05, atol=1e-6)
-    np.testing.assert_allclose(out.kp, KP)
+    np.testing.assert_allclose(out.kp, gains.kp)
     assert out.gripper == pytest.approx(0.03)
     policy(_state(), {"twist": np.zeros(3)})
     assert policy._carry["carry/count"][0, 0] == 102.0  # from init's 100, one per call
@@ -102,16 +106,29 @@ def test_outputs_in_runtime_order_with_commands_and_carry(art):
         policy(_state(), {})
 
 
-def test_missing_required_output_is_named(tmp_path):
-    broken = _write(tmp_path / "no_gripper", omit=("gripper_target",))
+def test_missing_required_output_is_named(tmp_path, robot_spec):
+    broken = _write(tmp_path / "no_gripper", robot_spec, omit=("gripper_target",))
     with pytest.raises(ArtifactError, match="gripper_target"):
         ArtifactPolicy(broken)
 
 
+def test_safety_limits_read_from_the_manifest_in_runtime_order(art, robot_spec):
+    """The artifact lists its arm first with tighter arm limits: the safety layer gets them by
+    joint name, with the manifest's thresholds."""
+    cfg = SafetyConfig.from_manifest(art.manifest)
+    own = SafetyConfig.for_robot(robot_spec)
+    for f in LIMITS:
+        np.testing.assert_allclose(getattr(cfg, f)[:12], getattr(own, f)[:12])
+        np.testing.assert_allclose(getattr(cfg, f)[12:], 0.9 * np.asarray(getattr(own, f)[12:]))
+    np.testing.assert_allclose(cfg.default_pose, robot_io.default_pose())
+    np.testing.assert_allclose(cfg.stand_kp, robot_spec.kp)
+    assert (cfg.max_target_step, cfg.max_tilt, cfg.min_base_height) == (0.05, 0.8, 0.3)
+
+
 def test_artifact_policy_stands_the_sim_robot(art):
     clock = FakeClock()
-    cfg = SafetyConfig.for_robot(robot_io.robot_spec(KP, KD, DT), stand_up_seconds=0.5)
-    ready = int(np.ceil(cfg.stand_up_seconds / DT)) + 1
+    cfg = SafetyConfig.from_manifest(art.manifest, stand_up_seconds=0.5)
+    ready = int(np.ceil(cfg.stand_up_seconds / cfg.control_dt)) + 1
     op = lambda k, now: Operator(stand_up=k == 0, start_policy=k >= ready)  # noqa: E731
     driver = MujocoDriver(clock=clock)
     loop = ControlLoop(driver, ArtifactPolicy(art), cfg, clock, op,

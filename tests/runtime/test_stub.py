@@ -14,21 +14,25 @@ from runtime.loop import ControlLoop
 from runtime.safety import Mode, Operator, PolicyOutput, SafetyConfig
 
 N = len(robot_io.POLICY_JOINTS)
-KP = (300.0,) * 12 + (400.0,) * 6
-KD = (6.0,) * 12 + (40.0,) * 6
-DT = 0.02
 
 
-# Lock-stepped replies come within microseconds; a busy shared CI machine can still stall a thread
-# for tens of ms, so the tests that expect a healthy link wait up to a second.
-PATIENT = StubConfig(control_dt=DT, reply_timeout=1.0)
+@pytest.fixture(scope="module")
+def patient(gains):
+    """Lock-stepped replies come within microseconds; a busy shared CI machine can still stall a
+    thread for tens of ms, so the tests that expect a healthy link wait up to a second."""
+    return StubConfig(control_dt=gains.dt, reply_timeout=1.0)
+
+
+@pytest.fixture(scope="module")
+def cfg(robot_spec):
+    return SafetyConfig.for_robot(robot_spec, stand_up_seconds=0.5)
 
 
 @pytest.fixture
-def link():
+def link(patient):
     fake = FakeRobot()
     clock = FakeClock()
-    driver = UnitreeStubDriver(fake.b1_addr, fake.z1_addr, PATIENT, clock)
+    driver = UnitreeStubDriver(fake.b1_addr, fake.z1_addr, patient, clock)
     yield fake, driver, clock
     driver.close()
     fake.close()
@@ -87,34 +91,36 @@ def test_no_robot_is_a_clear_error():
 
 
 class HoldPolicy:
+    """The default pose at the trained gains (`cfg`'s stand-up gains)."""
+
+    def __init__(self, cfg):
+        self.kp, self.kd = np.asarray(cfg.stand_kp), np.asarray(cfg.stand_kd)
+
     def reset(self):
         pass
 
     def __call__(self, state, cmd):
-        return PolicyOutput(
-            q=robot_io.default_pose(), kp=np.asarray(KP), kd=np.asarray(KD), gripper=0.04
-        )
+        return PolicyOutput(q=robot_io.default_pose(), kp=self.kp, kd=self.kd, gripper=0.04)
 
 
-def _loop(driver, clock):
-    cfg = SafetyConfig.for_robot(robot_io.robot_spec(KP, KD, DT), stand_up_seconds=0.5)
-    ready = int(np.ceil(cfg.stand_up_seconds / DT)) + 1
+def _loop(driver, clock, cfg):
+    ready = int(np.ceil(cfg.stand_up_seconds / cfg.control_dt)) + 1
     op = lambda k, now: Operator(stand_up=k == 0, start_policy=k >= ready)  # noqa: E731
-    return ControlLoop(driver, HoldPolicy(), cfg, clock, op, lambda: ({}, clock.now()))
+    return ControlLoop(driver, HoldPolicy(cfg), cfg, clock, op, lambda: ({}, clock.now()))
 
 
 @pytest.mark.parametrize("path", ["sim", "stub"])
-def test_same_loop_stands_on_sim_and_stub(path):
+def test_same_loop_stands_on_sim_and_stub(path, patient, cfg):
     clock = FakeClock()
     fake = None
     if path == "sim":
         driver = MujocoDriver(clock=clock)
     else:
         fake = FakeRobot()
-        driver = UnitreeStubDriver(fake.b1_addr, fake.z1_addr, PATIENT, clock)
+        driver = UnitreeStubDriver(fake.b1_addr, fake.z1_addr, patient, clock)
     try:
         t0 = time.monotonic()
-        log = _loop(driver, clock).run(100)  # 2 s of robot time
+        log = _loop(driver, clock, cfg).run(100)  # 2 s of robot time
         assert time.monotonic() - t0 < 20
         assert not log.reasons and log.modes[-1] == Mode.POLICY, log.reasons
         s = driver.observe()
@@ -129,19 +135,20 @@ def test_same_loop_stands_on_sim_and_stub(path):
             fake.close()
 
 
-def test_dead_link_damps_within_one_control_period():
+def test_dead_link_damps_within_one_control_period(cfg):
     fake, clock = FakeRobot(), FakeClock()
+    dt = cfg.control_dt
     # 0.1 s: patient enough for the healthy phase, short enough that 4 dead ticks take ~1 s.
-    driver = UnitreeStubDriver(fake.b1_addr, fake.z1_addr, StubConfig(DT, reply_timeout=0.1), clock)
-    loop = _loop(driver, clock)
+    driver = UnitreeStubDriver(fake.b1_addr, fake.z1_addr, StubConfig(dt, reply_timeout=0.1), clock)
+    loop = _loop(driver, clock, cfg)
     loop.run(40)
     assert loop.state.mode == Mode.POLICY
     last = driver.observe().stamp
     fake.drop.set()  # the robot stops answering
     loop.run(4)
     first = next(i for i, m in enumerate(loop.log.modes) if m == Mode.DAMPING)
-    t_damp = first * DT
-    assert 0 < t_damp - (last + loop.safety.max_state_age) <= DT
+    t_damp = first * dt
+    assert 0 < t_damp - (last + loop.safety.max_state_age) <= dt
     assert "stale" in loop.log.reasons[0] and driver.timeouts > 0
     driver.close()
     fake.close()

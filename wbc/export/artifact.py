@@ -7,6 +7,10 @@ safetensors by `runtime.write_artifact`, which also writes the manifest (build, 
 robot section) and the golden pairs. The golden pairs are steps of the in-process controller
 recorded in the C MuJoCo sim (`wbc.export.recording`), so every `runtime.load` re-checks the
 blob against the training-time policy path, not against itself.
+
+The manifest's `safety` section is the exporter's: the robot's joint limits, the target step per
+tick, the tilt and the trunk height at which deploy damps (`ExportConfig`). The runtime reads it
+(`runtime.safety.SafetyConfig.from_manifest`), so a deploy script holds no limits of its own.
 """
 
 from __future__ import annotations
@@ -24,12 +28,12 @@ from jax import export
 from envs import robot
 from runtime import ArtifactFields, Manifest, write_artifact
 from runtime.artifact import config_hash
-from runtime.robot_io import robot_spec
+from runtime.robot_io import robot_spec, safety_spec
 from wbc.controller import WholeBodyPolicyController
 from wbc.export.recording import record
 from wbc.export.step import ExportedStep, Gains, flat_params, input_shapes
 from wbc.policy import load_wbc
-from wbc.task.config import TaskConfig
+from wbc.task.config import FALL_HEIGHT, TaskConfig
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
@@ -44,18 +48,46 @@ class ExportConfig:
       platforms: `jax.export` lowering platforms.
       golden_steps: recorded sim steps stored as golden pairs (re-run by every load).
       seed: seed of the recorded command schedule.
+      max_target_step: the manifest's largest joint target change per tick [rad]. The runtime's
+        default (0.1 rad, 5 rad/s at 50 Hz) lets the shipped policy's arm oscillate above the
+        Z1's rated speed, which the overspeed rule rightly stops; at 0.04 rad per tick (2 rad/s,
+        under the rated 3.14 rad/s) the arm holds its targets (docs/notes/deploy.md). MJX
+        training has neither limit.
+      max_tilt: the manifest's tilt stop [rad], under training's fall termination (60 degrees,
+        `wbc.task.config.FALL_UPRIGHT`): the policy never acted beyond it.
+      min_base_height: the manifest's fall height [m], training's termination height
+        (`wbc.task.config.FALL_HEIGHT`): below it the policy is off its training states.
     """
 
     arm_residual_gain: float = 1.0
     platforms: tuple[str, ...] = ("cpu", "cuda")
     golden_steps: int = 32
     seed: int = 0
+    max_target_step: float = 0.04
+    max_tilt: float = 1.0
+    min_base_height: float = FALL_HEIGHT
 
     def __post_init__(self):
         if not self.platforms:
             raise ValueError("ExportConfig.platforms must name at least one platform")
         if self.golden_steps < 1:
             raise ValueError(f"ExportConfig.golden_steps={self.golden_steps} must be >= 1")
+        # The manifest's own checks (`runtime.manifest.check_safety`) run again at write.
+        if not 0 < self.max_target_step <= 1.0:
+            raise ValueError(f"ExportConfig.max_target_step={self.max_target_step} not in (0, 1]")
+        if not 0 < self.max_tilt <= np.pi / 2:
+            raise ValueError(f"ExportConfig.max_tilt={self.max_tilt} not in (0, pi/2]")
+        if not 0 <= self.min_base_height < 2.0:
+            raise ValueError(f"ExportConfig.min_base_height={self.min_base_height} not in [0, 2)")
+
+    @property
+    def safety(self) -> dict[str, float]:
+        """The thresholds of the manifest's safety section (`runtime.robot_io.safety_spec`)."""
+        return {
+            "max_target_step": self.max_target_step,
+            "max_tilt": self.max_tilt,
+            "min_base_height": self.min_base_height,
+        }
 
 
 def git_commit(root: Path = REPO_ROOT) -> str:
@@ -130,6 +162,7 @@ def export_wbc(
             es.cfg.ctrl_dt,
             action_scale=action_scale(es.cfg),
         ),
+        safety=safety_spec(**cfg.safety),
     )
     return write_artifact(
         out_dir,

@@ -21,15 +21,15 @@ from runtime.loop import ControlLoop
 from runtime.policy import ArtifactPolicy
 from runtime.safety import Mode, Operator, SafetyConfig, tilt
 from wbc.controller import command_frame
+from wbc.export.artifact import ExportConfig
 from wbc.task.config import CommandConfig
 
 FALL_HEIGHT = 0.25  # m: a trunk lower than this has fallen, whatever safety did
 
-# Safety overrides this policy deploys with. The runtime's default target step (0.1 rad per
-# tick, 5 rad/s at 50 Hz) lets the shipped policy's arm oscillate above the Z1's rated speed,
-# which the overspeed rule rightly stops; at 0.04 rad per tick (2 rad/s, under the rated
-# 3.14 rad/s) the arm holds its targets. MJX training has neither limit.
-DEPLOY_SAFETY = {"max_target_step": 0.04}
+# The thresholds the exporter writes into the manifest's safety section (`ExportConfig`, why
+# there), as `SafetyConfig` overrides for controllers that run without an artifact. Code that has
+# an artifact reads them from it (`SafetyConfig.from_manifest`).
+DEPLOY_SAFETY = ExportConfig().safety
 
 
 @dataclasses.dataclass(frozen=True)
@@ -64,12 +64,14 @@ def hold_target(
     """Stand up, then run the policy on a fixed command (zero twist) for `seconds`.
 
     Args:
-      safety: `SafetyConfig` overrides of the artifact's defaults (None: `DEPLOY_SAFETY`).
+      safety: `SafetyConfig` overrides of the artifact's limits (tighter only) and thresholds.
     """
     spec = artifact.manifest.robot
     assert spec is not None
-    cfg = SafetyConfig.for_robot(
-        spec, **{"stand_up_seconds": stand_seconds, **(DEPLOY_SAFETY if safety is None else safety)}
+    cfg = SafetyConfig.from_manifest(
+        artifact.manifest,
+        str(artifact.directory / "manifest.json"),
+        **{"stand_up_seconds": stand_seconds, **(safety or {})},
     )
     driver = MujocoDriver(cfg=SimConfig(control_dt=spec.control_dt))
     clock = driver.clock
@@ -92,7 +94,9 @@ def hold_target(
         speed = max(speed, float(np.max(np.abs(driver.observe().joint_vel) / cfg.dq_max)))
         origin, rot = command_frame(d, idx.trunk_body, command_cfg)
         ee = d.site_xpos[idx.ee_site]
-        fell |= bool(d.xpos[idx.trunk_body][2] < FALL_HEIGHT or tilt(d.xquat[idx.trunk_body]) > 1.0)
+        fell |= bool(
+            d.xpos[idx.trunk_body][2] < FALL_HEIGHT or tilt(d.xquat[idx.trunk_body]) > cfg.max_tilt
+        )
         if t >= steps - window:
             errs.append(float(np.linalg.norm(origin + rot @ np.asarray(ee_pos) - ee)))
             zs.append(float(ee[2]))
