@@ -22,6 +22,12 @@ Colour words and known kinds guard every inexact rule: "blue cube" never grounds
 and "trash can" never to "soda can" (a bin is not trash), however close their embeddings are.
 A word no rule grounds is `UnlistedArgument` (the planner replans elsewhere); a word several names
 fit equally is `AmbiguousArgument` (replanning cannot fix it; the user must say which).
+
+Replanning after a failure at a waypoint (`Grounder.alternatives`): the other waypoints that list
+the word, nearest first. Where none does (one waypoint lists the soda can, and the robot failed to
+reach it), excluding that waypoint leaves nothing to ground the call in, so instead of a search
+error over every waypoint the grounding says so and names the nearest other waypoints, with the
+containers (bins, shelves, tables) they list, as the places to approach from or look in next.
 """
 
 from __future__ import annotations
@@ -32,6 +38,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from skills.planner.graph_nodes import Waypoint
 from skills.planner.plan import PlanError
 
 # Names of one thing; the first entry names the group in traces. Phrases are normalised.
@@ -54,6 +61,8 @@ CATEGORIES: tuple[tuple[tuple[str, ...], tuple[str, ...]], ...] = (
       "paper cup", "crumpled paper", "trash")),
     (("toy",), ("toy ball", "toy block", "toy car", "toy rocket", "plush toy", "toy")),
 )  # fmt: skip
+# Synonym groups (by their first name) of things that hold objects: where a missing object may be.
+CONTAINERS = ("trash bin", "recycling bin", "shelf", "table")
 COLOURS = frozenset(
     "red green blue yellow pink brown cyan purple orange white black grey gray".split()
 )
@@ -80,6 +89,63 @@ class AmbiguousArgument(PlanError):
         self.word, self.fits, self.where = word, tuple(fits), where
         options = " or ".join(repr(n) for n in fits)
         super().__init__([f"{word!r} at {where} could be {options} ({rule}); say which"])
+
+
+@dataclasses.dataclass(frozen=True)
+class Place:
+    """A waypoint offered instead of a failed one.
+
+    Attributes:
+      waypoint: its id.
+      distance: straight-line distance [m] from the failed waypoint.
+      names: what it lists that fits the word, or (for a nearby place) its containers.
+    """
+
+    waypoint: str
+    distance: float
+    names: tuple[str, ...]
+
+    def __str__(self) -> str:
+        listed = f": {', '.join(self.names)}" if self.names else ""
+        return f"{self.waypoint} ({self.distance:.1f} m{listed})"
+
+
+@dataclasses.dataclass(frozen=True)
+class Alternatives:
+    """Where a word could be grounded once the waypoints in `excluded` have failed.
+
+    Attributes:
+      word: the argument.
+      excluded: waypoint ids given up (failed there before).
+      listed_at: every waypoint that lists a fit of the word, excluded or not.
+      others: the waypoints not excluded that list a fit, nearest first (a replan goes there).
+      nearby: when `others` is empty, the nearest other waypoints (with any containers).
+      containers: when `others` is empty, the nearest waypoints that list a container.
+      why: one line on why `others` is empty ("" when it is not).
+    """
+
+    word: str
+    excluded: tuple[str, ...]
+    listed_at: tuple[str, ...]
+    others: tuple[Place, ...]
+    nearby: tuple[Place, ...] = ()
+    containers: tuple[Place, ...] = ()
+    why: str = ""
+
+    def message(self) -> str:
+        if self.others:
+            return f"{self.word!r} is also listed at {', '.join(map(str, self.others))}"
+        near = ", ".join(map(str, self.nearby)) or "none (no other waypoint)"
+        bins = ", ".join(map(str, self.containers)) or "none listed"
+        return f"{self.why}; nearest other waypoints: {near}; nearest containers: {bins}"
+
+
+class NoAlternative(PlanError):
+    """Replanning cannot ground the word: every waypoint listing it has failed (or none lists it)."""
+
+    def __init__(self, alternatives: Alternatives):
+        self.alternatives = alternatives
+        super().__init__([alternatives.message()])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -243,6 +309,76 @@ class Grounder:
             if members:
                 return self._one(word, members, where, "category")
         return self._by_embedding(word, w, ok, norms, names, where)
+
+    def fits(self, word: str, names: Sequence[str]) -> bool:
+        """Whether some listed name grounds `word` (an ambiguous fit counts: it is there)."""
+        try:
+            self.resolve(word, names)
+        except UnlistedArgument:
+            return False
+        except AmbiguousArgument:
+            return True
+        return True
+
+    def alternatives(
+        self,
+        word: str,
+        waypoints: Sequence[Waypoint],
+        excluded: Sequence[str],
+        origin: str | None = None,
+        k: int = 3,
+    ) -> Alternatives:
+        """Where `word` can still be grounded after the waypoints `excluded` failed.
+
+        Args:
+          waypoints: the scene graph's waypoints.
+          excluded: ids given up (the failed waypoint among them).
+          origin: the waypoint distances are measured from (default: the first excluded one
+            that lists the word, else the first excluded one).
+          k: how many nearby waypoints to offer when no other waypoint lists the word.
+        """
+        by_id = {w.id: w for w in waypoints}
+        unknown = [e for e in (*excluded, origin) if e is not None and e not in by_id]
+        if unknown:
+            raise ValueError(f"alternatives: {unknown} are not waypoints of the graph")
+        gone = tuple(dict.fromkeys(excluded))
+        listed = tuple(w.id for w in waypoints if self.fits(word, w.objects))
+        ref_id = origin or next((w for w in gone if w in listed), gone[0] if gone else None)
+        ref = by_id[ref_id].pose if ref_id is not None else None
+
+        def place(w: Waypoint, names: tuple[str, ...]) -> Place:
+            return Place(w.id, 0.0 if ref is None else float(w.pose.distance(ref)), names)
+
+        others = sorted(
+            (place(by_id[i], self._fitting(word, by_id[i].objects)) for i in listed
+             if i not in gone),
+            key=lambda p: p.distance,
+        )  # fmt: skip
+        if others:
+            return Alternatives(word, gone, listed, tuple(others))
+        if listed:
+            failed = ", ".join(listed)
+            why = f"{word!r} is listed only at {failed}, given up after failing there"
+        else:
+            why = f"{word!r} is listed at no waypoint"
+        rest = [w for w in waypoints if w.id not in gone and w.id != ref_id]
+        nearby = sorted((place(w, self.containers(w.objects)) for w in rest),
+                        key=lambda p: p.distance)  # fmt: skip
+        holders = tuple(p for p in nearby if p.names)[:k]
+        return Alternatives(word, gone, listed, (), tuple(nearby[:k]), holders, why)
+
+    def containers(self, names: Sequence[str]) -> tuple[str, ...]:
+        """The names among `names` that are containers (`CONTAINERS` synonym groups)."""
+        return tuple(n for n in names if self.group(normalise(n)) in CONTAINERS)
+
+    def _fitting(self, word: str, names: Sequence[str]) -> tuple[str, ...]:
+        """The listed names `word` grounds to (several when ambiguous)."""
+        try:
+            return (self.resolve(word, names).name,)
+        except AmbiguousArgument as e:
+            return e.fits
+        except UnlistedArgument:
+            return ()
 
     def _one(self, word: str, fits: list[str], where: str, rule: str) -> Grounding:
         if len(fits) > 1:

@@ -1,6 +1,7 @@
 """Grounding of text arguments: the resolver's rules, and the planner on a graph of one's own,
 through the offline planner and the LLM path, with the error path (replan, then PlanError)."""
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -15,6 +16,7 @@ from skills.planner.grounding import (
     AmbiguousArgument,
     Grounder,
     GroundingConfig,
+    NoAlternative,
     UnlistedArgument,
     normalise,
 )
@@ -317,3 +319,51 @@ def test_house_plans_use_the_skills_words(offline):
     ]
     r = offline.plan("press the door opener", house, start=start)
     assert calls(r)[-1] == ("press_button", {"object": "door button"}, "hallway/button")
+
+
+# ---- alternatives after a failure --------------------------------------------------------------
+
+
+def test_alternatives_when_one_waypoint_lists_the_object():
+    """Only the hallway rug lists the red cube; once it failed there, no replan can ground the
+    pick, and the grounding says so and offers the nearest places and containers instead."""
+    g = flat()
+    alt = Grounder().alternatives("the red cube", g.waypoints, ["hallway/rug"])
+    assert alt.others == () and alt.listed_at == ("hallway/rug",)
+    assert "listed only at hallway/rug" in alt.why
+    # Straight-line distances from the rug at (3, 0): kitchen door (3, 2), hallway door (0, 0),
+    # study door (0, 2).
+    assert [(p.waypoint, round(p.distance, 2)) for p in alt.nearby] == [
+        ("kitchen/door", 2.0), ("hallway/door", 3.0), ("study/door", 3.61)
+    ]  # fmt: skip
+    assert [(p.waypoint, p.names) for p in alt.containers] == [
+        ("kitchen/corner", ("bin", "recycling bin")), ("study/shelf", ("shelf",))
+    ]  # fmt: skip
+    err = NoAlternative(alt)
+    assert isinstance(err, PlanError)
+    assert "nearest other waypoints: kitchen/door (2.0 m)" in str(err)
+    assert "kitchen/corner (4.1 m: bin, recycling bin)" in str(err)
+
+
+def test_alternatives_list_the_other_waypoints_nearest_first():
+    g = flat()
+    moved = tuple(
+        dataclasses.replace(w, objects=(*w.objects, "red cube"))
+        if w.id in ("study/shelf", "kitchen/corner") else w
+        for w in g.waypoints
+    )  # fmt: skip
+    alt = Grounder().alternatives("cube", moved, ["hallway/rug"])
+    assert [(p.waypoint, p.names) for p in alt.others] == [
+        ("kitchen/corner", ("red cube",)), ("study/shelf", ("red cube",))
+    ]  # fmt: skip
+    assert alt.nearby == () and alt.why == ""
+    assert alt.message().startswith("'cube' is also listed at kitchen/corner (4.1 m: red cube)")
+
+
+def test_alternatives_for_a_word_listed_nowhere():
+    g = flat()
+    alt = Grounder().alternatives("green book", g.waypoints, ["study/shelf"])
+    assert alt.listed_at == () and "listed at no waypoint" in alt.why
+    assert alt.nearby[0].waypoint == "study/door"  # from the failed waypoint (-1, 4)
+    with pytest.raises(ValueError, match="attic"):
+        Grounder().alternatives("cube", g.waypoints, ["attic"])
