@@ -11,8 +11,10 @@ Records `--steps` C MuJoCo steps of the shipped WBC (`wbc.export.record`, seed 0
    there, so arm_ik_new - arm_ik = ik_gain * error;
 3. with `wbc.ik.rotation_error` in the IK (patched in, as `wbc/task/actions.py` would call it):
    the exported step's targets on the recorded inputs against the controller's as recorded
-   (the behaviour change), then parity on a new recording made with the patched controller.
-Parts 2 and 3 run in subprocesses: the patches must be in place before anything is traced.
+   (the behaviour change), then parity on a new recording made with the patched controller;
+4. the unpatched exported step's arm IK state under 1-ulp noise on the state inputs (base
+   quaternion, gyro, joint positions; 4 draws): how far the trained IK itself is defined.
+Parts 2 to 4 run in subprocesses: the patches must be in place before anything is traced.
 """
 
 from __future__ import annotations
@@ -147,6 +149,24 @@ def part3(rec_path: Path, steps: int) -> None:
     report("parity", step(params, rec.inputs), rec.outputs)
 
 
+def part4(rec_path: Path) -> None:
+    ins, _ = pickle.loads(rec_path.read_bytes())
+    step, params, _, _ = _exported_step()
+    base = np.asarray(step(params, ins)["carry/arm_ik"])
+    rng = np.random.default_rng(0)
+    worst = np.zeros_like(base)
+    for _ in range(4):
+        x = dict(ins)
+        for k in ("state/base_quat", "state/base_gyro", "state/joint_pos"):
+            away = np.where(rng.random(ins[k].shape) < 0.5, -np.inf, np.inf).astype(np.float32)
+            x[k] = np.nextafter(ins[k], away)
+        worst = np.maximum(worst, np.abs(np.asarray(step(params, x)["carry/arm_ik"]) - base))
+    print(
+        f"4. envs.math rotation error: arm_ik under 1-ulp input noise: max {worst.max():.2e}, "
+        f"{(worst > 1e-5).sum()} of {worst.size} > 1e-5"
+    )
+
+
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--steps", type=int, default=1000)
@@ -158,6 +178,8 @@ def main() -> None:
         return part2(Path(a.rec), a.which)
     if a.part == "3":
         return part3(Path(a.rec), a.steps)
+    if a.part == "4":
+        return part4(Path(a.rec))
     rec_path = Path(tempfile.mkdtemp()) / "rec.pkl"
     _recorded(a.steps, rec_path)
     part1(rec_path)
@@ -165,6 +187,7 @@ def main() -> None:
     for which in ("old", "new"):
         subprocess.run([*me, "--part", "2", "--which", which], check=True)
     subprocess.run([*me, "--part", "3"], check=True)
+    subprocess.run([*me, "--part", "4"], check=True)
 
 
 if __name__ == "__main__":
