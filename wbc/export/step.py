@@ -118,7 +118,8 @@ def flat_params(params: Mapping, normalizer: ObsNormalizer, gains: Gains) -> dic
     actor = traverse_util.flatten_dict(jax.device_get(params["actor"]), sep="/")
     stats = normalizer.actor
     flat = {ACTOR_PREFIX + k: v for k, v in actor.items()}
-    # 1-d everywhere: safetensors reads a 0-d array back as shape (1,).
+    # 1-d, the ABI of the shipped artifact: the artifact writer once stored a 0-d weight as
+    # shape (1,) (np.ascontiguousarray); it keeps 0-d weights 0-d now.
     flat |= {NORM_PREFIX + k: np.atleast_1d(getattr(stats, k)) for k in ("count", "mean", "m2")}
     flat |= {
         GAIN_PREFIX + "kp": gains.kp,
