@@ -135,7 +135,11 @@ def wbc_policy(cfg: WorldConfig, model, data) -> tuple[Any, SafetyConfig, Any, s
         from wbc.task.config import CommandConfig
 
         art = runtime.load(found)
-        safety = SafetyConfig.for_robot(art.manifest.robot, **SAFETY)
+        # The artifact's own limits (its manifest's safety section), with the stale-command gate
+        # on the twist entry this robot sends.
+        safety = SafetyConfig.from_manifest(
+            art.manifest, str(found / "manifest.json"), zero_on_stale=(TWIST_KEY,)
+        )
         return ArtifactPolicy(art), safety, CommandConfig(), "artifact", str(found)
     from wbc.controller import WholeBodyPolicyController
     from wbc.task.kinematics import training_model
