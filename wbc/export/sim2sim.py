@@ -3,15 +3,18 @@
 One episode is what deployment does: the C MuJoCo sim driver (the robot with full collisions on
 a floor, from the standing keyframe), `runtime.loop.ControlLoop` with the artifact's safety
 config (stand-up to the default pose, then the policy), and the exported step called through
-`runtime.policy.ArtifactPolicy`. The EE error is measured as `wbc.eval` measures it in MJX: the
-distance between the EE site and the commanded pose's position (the command frame follows the
-trunk), averaged over the episode's last `measure_seconds`.
+`runtime.policy.ArtifactPolicy`. The EE error is the MJX evaluation's own measure
+(`wbc.eval.transfer.StateMeter`: `wbc.task.rewards.tracking_metrics` on the robot's state, the
+distance between the EE site and the commanded position in the command frame, which follows the
+trunk), averaged over the episode's last `measure_seconds`. The closed-loop transfer check of a
+policy over the whole grid is `wbc.eval.transfer`.
 """
 
 from __future__ import annotations
 
 import dataclasses
 
+import mujoco
 import numpy as np
 
 from envs import robot
@@ -20,7 +23,8 @@ from runtime.drivers.sim import MujocoDriver, SimConfig
 from runtime.loop import ControlLoop
 from runtime.policy import ArtifactPolicy
 from runtime.safety import Mode, Operator, SafetyConfig, tilt
-from wbc.controller import command_frame
+from wbc.command import Command
+from wbc.eval.transfer import state_meter
 from wbc.task.config import CommandConfig
 
 FALL_HEIGHT = 0.25  # m: a trunk lower than this has fallen, whatever safety did
@@ -60,18 +64,21 @@ def hold_target(
     stand_seconds: float = 0.5,
     gripper: float = 0.0,
     safety: dict | None = None,
+    model: mujoco.MjModel | None = None,
 ) -> Episode:
     """Stand up, then run the policy on a fixed command (zero twist) for `seconds`.
 
     Args:
       safety: `SafetyConfig` overrides of the artifact's defaults (None: `DEPLOY_SAFETY`).
+      model: the robot model the sim driver steps (None: its default, full collisions; e.g.
+        `wbc.eval.transfer.ReferencePhysics().build(task)`); the driver edits its gains.
     """
     spec = artifact.manifest.robot
     assert spec is not None
     cfg = SafetyConfig.for_robot(
         spec, **{"stand_up_seconds": stand_seconds, **(DEPLOY_SAFETY if safety is None else safety)}
     )
-    driver = MujocoDriver(cfg=SimConfig(control_dt=spec.control_dt))
+    driver = MujocoDriver(model, cfg=SimConfig(control_dt=spec.control_dt))
     clock = driver.clock
     ready = int(np.ceil(stand_seconds / spec.control_dt)) + 1
     cmd = {"twist": np.zeros(3), "ee_pos": np.asarray(ee_pos), "ee_quat": np.asarray(ee_quat),
@@ -85,22 +92,23 @@ def hold_target(
     idx = robot.RobotIndex.from_model(driver.model)
     window = int(round(measure_seconds / spec.control_dt))
     steps = int(round(seconds / spec.control_dt))
-    errs, zs, fell, speed = [], [], False, 0.0
+    qpos, qvel, fell, speed = [], [], False, 0.0
     for t in range(steps):
         loop.run(1)
         d = driver.data
         speed = max(speed, float(np.max(np.abs(driver.observe().joint_vel) / cfg.dq_max)))
-        origin, rot = command_frame(d, idx.trunk_body, command_cfg)
-        ee = d.site_xpos[idx.ee_site]
         fell |= bool(d.xpos[idx.trunk_body][2] < FALL_HEIGHT or tilt(d.xquat[idx.trunk_body]) > 1.0)
         if t >= steps - window:
-            errs.append(float(np.linalg.norm(origin + rot @ np.asarray(ee_pos) - ee)))
-            zs.append(float(ee[2]))
+            qpos.append(d.qpos.copy())
+            qvel.append(d.qvel.copy())
     log = loop.log
     fell |= any(m == Mode.DAMPING for m in log.modes)
+    command = Command(base_twist=cmd["twist"], ee_pos=cmd["ee_pos"], ee_quat=cmd["ee_quat"],
+                      gripper=np.asarray(gripper))  # fmt: skip
+    m = state_meter(command_cfg)(np.stack(qpos), np.stack(qvel), command)
     return Episode(
-        ee_err=float(np.mean(errs)),
-        ee_world_z=float(np.mean(zs)),
+        ee_err=float(np.mean(m["track/ee_pos_err"])),
+        ee_world_z=float(np.mean(m["track/ee_world_z"])),
         fell=fell,
         reasons=tuple(log.reasons),
         max_speed_ratio=speed,
