@@ -234,6 +234,7 @@ def run(args: Args, argv: list[str] | None) -> dict:
     t0 = time.time()
     physics = args.physics
     controller = WholeBodyPolicyController(args.run_dir, arm_residual_gain=args.arm_residual_gain)
+    physics.build(controller.cfg)  # a bad timestep fails here, before any rollout
     label = f"policy {args.run_dir.name} (deploy step, C MuJoCo)"
     grid, mjx_mode, backend, source = mjx_side(args, label)
     ref = reference_eval(controller.cfg, controller, grid, physics, backend=backend, label=label)

@@ -49,11 +49,18 @@ def _run(run, out, *extra):
     return code, json.loads((out / "transfer.json").read_text()), (out / "transfer.md").read_text()
 
 
-def test_training_settings_in_c_mujoco_reproduce_the_mjx_episodes(tiny_run, tmp_path):
-    code, res, table = _run(
-        tiny_run, tmp_path, "--physics.timestep", "0.005", "--physics.collisions", "feet",
-        "--physics.solver", "training", "--hold-distances", "0.45", "--hold-yaws", "0",
+@pytest.fixture(scope="module")
+def paired(tiny_run, tmp_path_factory):
+    """The check in C MuJoCo at the training env's settings, MJX rolled here."""
+    return _run(
+        tiny_run, tmp_path_factory.mktemp("paired"), "--physics.timestep", "0.005",
+        "--physics.collisions", "feet", "--physics.solver", "training", "--hold-distances",
+        "0.45", "--hold-yaws", "0",
     )  # fmt: skip
+
+
+def test_training_settings_in_c_mujoco_reproduce_the_mjx_episodes(paired):
+    code, res, table = paired
     assert res["mjx_source"].startswith("run here")
     mjx, ref = res["mjx"], res["mujoco"]
     assert mjx["episodes"] == ref["episodes"] == 6
@@ -61,9 +68,8 @@ def test_training_settings_in_c_mujoco_reproduce_the_mjx_episodes(tiny_run, tmp_
     np.testing.assert_allclose(ref["reach_err_cm"], mjx["reach_err_cm"], atol=0.5)
     np.testing.assert_allclose(ref["reached_z"], mjx["reached_z"], atol=0.01)
     assert abs(ref["vx_err"]["median"] - mjx["vx_err"]["median"]) < 0.03
-    assert (
-        ref["fall_rate"] == mjx["fall_rate"] and ref["fall_rate_pushed"] == mjx["fall_rate_pushed"]
-    )
+    assert ref["fall_rate"] == mjx["fall_rate"]
+    assert ref["fall_rate_pushed"] == mjx["fall_rate_pushed"]
     # The verdict is the rule applied to the numbers it reports.
     checks = res["grid"]["checks"]
     for name in ("ee_pos_err_cm", "vx_err", "yaw_rate_err"):
@@ -72,9 +78,8 @@ def test_training_settings_in_c_mujoco_reproduce_the_mjx_episodes(tiny_run, tmp_
         assert c["pass"] == (c["ratio"] <= 1.25)
     holds = res["holds"]
     assert set(holds) == {"standing", "grasp"}
-    assert (
-        holds["standing"]["baseline"]["targets"] == 1 and holds["grasp"]["mujoco"]["targets"] == 3
-    )
+    assert holds["standing"]["baseline"]["targets"] == 1
+    assert holds["grasp"]["mujoco"]["targets"] == 3
     # Here the "reference" is the baseline's own physics: the holds repeat it exactly.
     for h in holds.values():
         assert h["mujoco"]["ee_err_cm"] == h["baseline"]["ee_err_cm"] and h["pass"]
@@ -84,14 +89,27 @@ def test_training_settings_in_c_mujoco_reproduce_the_mjx_episodes(tiny_run, tmp_
     assert ("PASS" if res["pass"] else "FAIL") in table and "EE position error" in table
 
 
-def test_accurate_physics_runs_and_bad_input_is_named(tiny_run, tmp_path, capsys):
-    code, res, _ = _run(tiny_run, tmp_path, "--no-holds")
+def test_accurate_physics_against_a_recorded_eval(paired, tiny_run, tmp_path):
+    """`--mjx recorded` reads RUN/eval/eval.json (here: the MJX numbers the paired run rolled)
+    and takes its grid; the default physics is the accurate reference."""
+    _, first, _ = paired
+    rec = {"config": first["grid_config"], "modes": [first["mjx"]], "run_dir": str(tiny_run),
+           "step": 0, "meta": {"jax_backend": "cpu", "device": "cpu"}}  # fmt: skip
+    (tiny_run / "eval").mkdir(exist_ok=True)
+    (tiny_run / "eval" / "eval.json").write_text(json.dumps(rec))
+    code = main([str(tiny_run), "--mjx", "recorded", "--no-holds", "--out", str(tmp_path)])
+    res = json.loads((tmp_path / "transfer.json").read_text())
+    assert res["mjx_source"].startswith("recorded") and res["mjx"] == first["mjx"]
     assert res["physics"] == {"timestep": 0.002, "collisions": "full", "solver": "mujoco"}
-    assert "holds" not in res and code in (0, 1)
+    assert res["grid_config"] == first["grid_config"] and "holds" not in res
+    assert res["mujoco"]["episodes"] == 6 and code == (0 if res["pass"] else 1)
     assert np.isfinite(res["mujoco"]["ee_pos_err_cm"]["median"])
+
+
+def test_bad_input_is_named(tiny_run, tmp_path, capsys):
     assert main([str(tmp_path / "missing")]) == 2
     assert "not a train_wbc run folder" in capsys.readouterr().err
     assert main([str(tiny_run), "--tolerance", "0.9"]) == 2
     assert "--tolerance" in capsys.readouterr().err
-    assert main([str(tiny_run), "--mjx", "recorded", "--out", str(tmp_path)]) == 2
-    assert "eval.json does not exist" in capsys.readouterr().err
+    assert main([str(tiny_run), "--physics.timestep", "0.003", "--out", str(tmp_path)]) == 2
+    assert "whole number of physics steps" in capsys.readouterr().err
