@@ -214,10 +214,10 @@ def markdown(result: dict) -> str:
                 f"| {name} hold ({h['orientation']}, {h['baseline']['targets']}): {label} [cm], "
                 f"baseline = C MuJoCo at training settings | {h['baseline'][key]['median']:.2f} | "
                 f"{h['mujoco'][key]['median']:.2f} | {h['ratios'][key]:.2f} | "
-                f"{('yes' if h['pass'] else 'NO') if gated else 'not gated'} |"
+                f"{('yes' if h['ee_pass'] else 'NO') if gated else 'not gated'} |"
             )
         lines.append(f"| {name} hold: falls | {h['falls']['base']} | {h['falls']['mujoco']} | | "
-                     f"{'yes' if h['falls']['mujoco'] == 0 else 'NO'} |")  # fmt: skip
+                     f"{'yes' if h['falls_pass'] else 'NO'} |")  # fmt: skip
     return "\n".join(lines) + "\n"
 
 

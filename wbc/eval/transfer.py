@@ -380,5 +380,11 @@ def compare_holds(base: dict, ref: dict, tolerance: float) -> dict:
 
     keys = ("ee_err_cm", "sway_cm", "base_drift_cm")
     ratios = {k: ratio(ref[k]["median"], base[k]["median"]) for k in keys}
-    ok = ratios["ee_err_cm"] <= tolerance and ref["falls"] == 0
-    return {"ratios": ratios, "falls": {"base": base["falls"], "mujoco": ref["falls"]}, "pass": ok}
+    ee_ok, falls_ok = ratios["ee_err_cm"] <= tolerance, ref["falls"] == 0
+    return {
+        "ratios": ratios,
+        "falls": {"base": base["falls"], "mujoco": ref["falls"]},
+        "ee_pass": ee_ok,
+        "falls_pass": falls_ok,
+        "pass": ee_ok and falls_ok,
+    }
