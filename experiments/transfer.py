@@ -12,7 +12,8 @@ the same grid in MJX in this process (the cpu preset: a 7-point grid); "recorded
 `RUN/eval/eval.json` (`experiments/eval_wbc.py`) and takes its grid. The holds are
 `experiments/hold_targets.py`'s (world targets, zero twist): "standing" holds the walk set's EE
 pose, "grasp" the top-down grasp heights; each runs in the reference physics and, as the
-baseline, in C MuJoCo at the training env's settings (feet contacts, its solver, 5 ms).
+baseline, where hold_targets.py holds by default (the scenes' C MuJoCo: full collisions, the
+scenes' 50 / 20 solver, 5 ms).
 
 Passes when the C MuJoCo medians of EE position, vx and yaw-rate error are within `--tolerance`
 (1.25) x MJX's, no episode falls (pushed or not), and every hold set keeps its median world EE
@@ -146,7 +147,8 @@ def hold_set(controller, model, targets, rotation, grid: EvalConfig) -> dict:
 
 
 def run_holds(args: Args, controller, physics, grid: EvalConfig) -> dict:
-    """Standing and grasp holds under the reference and the training-settings C MuJoCo."""
+    """Standing and grasp holds under the reference physics and under hold_targets.py's own
+    default physics (the baseline whose numbers they must keep)."""
     import numpy as np
 
     from experiments.hold_targets import target_rotation
@@ -170,7 +172,7 @@ def run_holds(args: Args, controller, physics, grid: EvalConfig) -> dict:
         def rotation(t, o=orientation):
             return target_rotation(env, t, o)
 
-        base = hold_set(controller, ReferencePhysics.training(task).build(task), targets,
+        base = hold_set(controller, ReferencePhysics.scenes().build(task), targets,
                         rotation, grid)  # fmt: skip
         ref = hold_set(controller, physics.build(task), targets, rotation, grid)
         out[name] = {"orientation": orientation, "baseline": base, "mujoco": ref,
@@ -212,7 +214,7 @@ def markdown(result: dict) -> str:
             gated = key == "ee_err_cm"
             lines.append(
                 f"| {name} hold ({h['orientation']}, {h['baseline']['targets']}): {label} [cm], "
-                f"baseline = C MuJoCo at training settings | {h['baseline'][key]['median']:.2f} | "
+                f"baseline = hold_targets.py's physics | {h['baseline'][key]['median']:.2f} | "
                 f"{h['mujoco'][key]['median']:.2f} | {h['ratios'][key]:.2f} | "
                 f"{('yes' if h['ee_pass'] else 'NO') if gated else 'not gated'} |"
             )

@@ -80,9 +80,12 @@ def test_training_settings_in_c_mujoco_reproduce_the_mjx_episodes(paired):
     assert set(holds) == {"standing", "grasp"}
     assert holds["standing"]["baseline"]["targets"] == 1
     assert holds["grasp"]["mujoco"]["targets"] == 3
-    # Here the "reference" is the baseline's own physics: the holds repeat it exactly.
+    # Each set ran twice (the baseline in hold_targets.py's physics); its gate is the rule.
     for h in holds.values():
-        assert h["mujoco"]["ee_err_cm"] == h["baseline"]["ee_err_cm"] and h["pass"]
+        assert h["baseline"]["targets"] == h["mujoco"]["targets"]
+        ee = h["mujoco"]["ee_err_cm"]["median"] / h["baseline"]["ee_err_cm"]["median"]
+        assert h["ratios"]["ee_err_cm"] == pytest.approx(ee)
+        assert h["pass"] == (ee <= 1.25 and h["mujoco"]["falls"] == 0)
     grid_pass = all(c["pass"] for c in checks.values())
     assert res["pass"] == (grid_pass and all(h["pass"] for h in holds.values()))
     assert code == (0 if res["pass"] else 1)

@@ -58,25 +58,35 @@ class ReferencePhysics:
         "feet": the training env's feet-only contacts.
       solver: "mujoco": MuJoCo's defaults (`SOLVER_FIELDS` of `mujoco.MjSpec().option`: Newton,
         100 iterations, 50 line-search, tolerance 1e-8); "training": the task's
-        (`TaskConfig.solver`).
+        (`TaskConfig.solver`); "scenes": the scenes' (`envs.robot.SolverSettings()`).
     """
 
     timestep: float = 0.002
     collisions: Literal["full", "feet"] = "full"
-    solver: Literal["mujoco", "training"] = "mujoco"
+    solver: Literal["mujoco", "training", "scenes"] = "mujoco"
 
     def __post_init__(self):
         if not self.timestep > 0:
             raise ValueError(f"ReferencePhysics.timestep={self.timestep} must be > 0 s")
         if self.collisions not in ("full", "feet"):
             raise ValueError(f"ReferencePhysics.collisions={self.collisions!r}: 'full' or 'feet'")
-        if self.solver not in ("mujoco", "training"):
-            raise ValueError(f"ReferencePhysics.solver={self.solver!r}: 'mujoco' or 'training'")
+        if self.solver not in ("mujoco", "training", "scenes"):
+            raise ValueError(
+                f"ReferencePhysics.solver={self.solver!r}: 'mujoco', 'training' or 'scenes'"
+            )
 
     @classmethod
     def training(cls, task: TaskConfig) -> ReferencePhysics:
         """C MuJoCo at the training env's settings (its step, contacts and solver)."""
         return cls(timestep=task.sim_dt, collisions="feet", solver="training")
+
+    @classmethod
+    def scenes(cls) -> ReferencePhysics:
+        """The scenes' C MuJoCo (`envs.robot.load_model("full")`: its XML step, full
+        collisions, `SolverSettings()`): what `experiments/hold_targets.py` holds in by default."""
+        return cls(
+            timestep=robot.load_model("full").opt.timestep, collisions="full", solver="scenes"
+        )
 
     def build(self, task: TaskConfig) -> mujoco.MjModel:
         """The robot on a floor under these settings, with the task's leg gains.
@@ -90,7 +100,7 @@ class ReferencePhysics:
                 f"ReferencePhysics.timestep={self.timestep}: the control step {task.ctrl_dt} s "
                 "must be a whole number of physics steps"
             )
-        solver = task.solver if self.solver == "training" else None
+        solver = {"training": task.solver, "scenes": robot.SolverSettings()}.get(self.solver)
         spec = robot.robot_spec(self.collisions, solver=solver)
         if self.solver == "mujoco":
             default = mujoco.MjSpec().option

@@ -10,6 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from envs import robot
 from wbc.eval.grid import EvalConfig, make_grid
 from wbc.eval.rollout import eval_task
 from wbc.eval.stats import ModeResult, Stat
@@ -39,6 +40,12 @@ def test_reference_physics_is_mujocos_default_solver_at_2ms_with_full_collisions
     assert np.count_nonzero(model.geom_contype) > np.count_nonzero(train.geom_contype) == 4
     assert train.opt.timestep == pytest.approx(task.sim_dt)
     assert train.opt.iterations == task.solver.iterations
+    # hold_targets.py's default physics: the scenes' model as it loads.
+    scenes, loaded = ReferencePhysics.scenes().build(task), robot.load_model("full")
+    assert scenes.opt.timestep == loaded.opt.timestep
+    assert scenes.opt.iterations == loaded.opt.iterations
+    assert scenes.opt.ls_iterations == loaded.opt.ls_iterations
+    assert np.count_nonzero(scenes.geom_contype) == np.count_nonzero(loaded.geom_contype)
     # The task's leg gains, not the XML's.
     stiff = ReferencePhysics().build(dataclasses.replace(task, leg_kp=123.0))
     assert 123.0 in stiff.actuator_gainprm[:, 0]
