@@ -2,6 +2,9 @@
 
     python experiments/train_skill.py --data DIR --backbone clip
     python experiments/train_skill.py --data DIR --backbone resnet18 --no-cross-attention
+    python experiments/train_skill.py --data DIR --backbone resnet18 --no-cross-attention \
+        --train-backbone                  # the paper's ACT baseline: ResNet-18 trained end to end
+    python experiments/train_skill.py --preset cpu-e2e --data DIR   # that baseline on 2 cores
     python experiments/train_skill.py --data DIR --backbone clip --cameras head      # camera ablation
     python experiments/train_skill.py --preset cpu --data data/demos/tabletop_grasp_id  # 2 cores, < 1 h
     python experiments/train_skill.py --preset smoke --synthetic                      # CPU, < 2 min
@@ -16,6 +19,10 @@ Without `--weights`, `--backbone clip` (the default) uses the shipped sim CLIP
 OpenAI's; the run's config.json records it); other backbones, an explicit `--variant`, and the
 smoke preset are randomly initialised from `--backbone-seed` (no pretrained weights can be
 downloaded here; see `docs/WEIGHTS.md` for converting real ones).
+With `--train-backbone` there is no feature cache: the backbone trains with the policy from the
+raw frames (held in memory), at its own `--e2e.backbone-lr`, its BatchNorm statistics frozen
+(calibrated on training frames for a random init); the checkpoints store the trained backbone
+(`skills.act.train_e2e`, docs/notes/act-baseline.md).
 Expected: the smoke preset's val/l1 falls well below its first value (about 1.0, normalised).
 All flags: `--help`; nested policy / optimiser fields are `--act.*` and `--train.*`
 (`--cameras` and `--[no-]cross-attention` override `--act.cameras` / `--act.cross-attention`).
@@ -50,6 +57,7 @@ from skills.act.config import ACTConfig
 from skills.act.features import build_feature_cache, cached_episodes
 from skills.act.model import init_act, make_act
 from skills.act.train import TrainConfig, fit
+from skills.act.train_e2e import E2EConfig, train_end_to_end
 from skills.data.dataset import episode_paths, load_dataset, recording_fps
 from skills.data.normalize import NormStats, dataset_norm_stats
 from skills.data.synthetic import write_synthetic_dataset
@@ -59,7 +67,7 @@ from skills.encoders.simclip.io import SHIPPED_DIR as SIM_CLIP_DIR
 from skills.encoders.simclip.io import WEIGHTS_FILE as SIM_CLIP_WEIGHTS
 from skills.encoders.simclip.io import encoder_config_of
 
-Preset = Literal["default", "cpu", "smoke"]
+Preset = Literal["default", "cpu", "cpu-e2e", "smoke"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,8 +81,9 @@ class TrainSkillConfig:
         has no episodes.
       synthetic_episodes: episodes to generate.
       preset: "default" (the paper's ACT: chunk 100, d 512, 4 / 1 layers, KL 10; full backbone),
-        "cpu" (a quarter-width ACT on the shipped sim CLIP: trains on 2 cores in under an hour)
-        or "smoke" (tiny policy and backbone, CPU, a minute).
+        "cpu" (a quarter-width ACT on the shipped sim CLIP: trains on 2 cores in under an hour),
+        "cpu-e2e" (the ACT baseline on 2 cores: that ACT with a ResNet-18 trained end to end at
+        64 px, batch 8) or "smoke" (tiny policy and backbone, CPU, a minute).
       backbone: frozen image backbone.
       variant: backbone variant (default: the full-size one, "tiny" for the smoke preset).
       weights: pretrained backbone file (None: the shipped sim CLIP for `--backbone clip` without
@@ -86,6 +95,9 @@ class TrainSkillConfig:
       encoder_attention_impl: the ViT backbone's attention (`EncoderConfig.attention_impl`):
         "cudnn" (fused, GPU, needs `encoder_dtype` bfloat16) shares the einsum cache entry.
       cross_attention: feed the text-image map (needs CLIP).
+      train_backbone: train the backbone with the policy from raw frames (`skills.act.train_e2e`;
+        the paper's ACT baseline with `--backbone resnet18 --no-cross-attention`) instead of on
+        cached frozen features.
       cameras: comma-separated camera names, e.g. "head,wrist", "head", "wrist".
       name: run name suffix.
       runs_dir: parent of run folders.
@@ -96,6 +108,8 @@ class TrainSkillConfig:
       quiet: no progress bars.
       act: policy config.
       train: optimisation config.
+      e2e: the backbone's optimisation with `train_backbone` (its lr, weight decay, BN
+        calibration); ignored otherwise.
     """
 
     data: Path | None = None
@@ -110,6 +124,7 @@ class TrainSkillConfig:
     encoder_dtype: Literal["float32", "bfloat16"] = "float32"
     encoder_attention_impl: Literal["einsum", "xla", "cudnn"] = "einsum"
     cross_attention: bool = True
+    train_backbone: bool = False
     cameras: str = "head,wrist"
     name: str = "skill"
     runs_dir: Path = Path("runs/skill")
@@ -119,6 +134,7 @@ class TrainSkillConfig:
     quiet: bool = False
     act: ACTConfig = dataclasses.field(default_factory=ACTConfig)
     train: TrainConfig = dataclasses.field(default_factory=TrainConfig)
+    e2e: E2EConfig = dataclasses.field(default_factory=E2EConfig)
 
     def __post_init__(self):
         cams = self.camera_tuple
@@ -128,6 +144,11 @@ class TrainSkillConfig:
             raise ValueError(
                 f"cross-attention compares the image map with CLIP text embeddings, so it needs "
                 f"--backbone clip (got {self.backbone!r}); add --no-cross-attention"
+            )
+        if self.train_backbone and self.cross_attention:
+            raise ValueError(
+                "--train-backbone trains the image tower, which would leave CLIP's joint space the "
+                "cross-attention map needs: add --no-cross-attention (the ACT baseline has no text)"
             )
         if self.synthetic_episodes < 1:
             raise ValueError("--synthetic-episodes must be >= 1")
@@ -200,6 +221,7 @@ class TrainSkillConfig:
                 d[k] = Path(d[k])
         d["act"] = ACTConfig.from_json(d["act"])
         d["train"] = TrainConfig(**d["train"])
+        d["e2e"] = E2EConfig(**d.get("e2e", {}))  # absent in runs from before it existed
         return cls(**d)
 
 
@@ -229,6 +251,26 @@ def get_config(preset: Preset = "default") -> TrainSkillConfig:
             ),
             name="cpu",
         )
+    if preset == "cpu-e2e":
+        return TrainSkillConfig(
+            preset="cpu-e2e",
+            backbone="resnet18",
+            image_size=64,
+            cross_attention=False,
+            train_backbone=True,
+            act=CPU_ACT,
+            train=TrainConfig(
+                steps=6_000,
+                batch_size=8,
+                lr=1e-4,
+                warmup_steps=500,
+                log_every=50,
+                val_every=1_000,
+                ckpt_every=2_000,
+                val_frames=256,
+            ),
+            name="cpu-e2e",
+        )
     if preset == "default":
         return TrainSkillConfig()
     raise ValueError(f"unknown preset {preset!r}; expected one of {list(PRESETS)}")
@@ -250,7 +292,7 @@ CPU_ACT = ACTConfig(
     temporal_ensemble_coeff=0.01,
 )
 
-PRESETS = {p: (lambda p=p: get_config(p)) for p in ("default", "cpu", "smoke")}
+PRESETS = {p: (lambda p=p: get_config(p)) for p in ("default", "cpu", "cpu-e2e", "smoke")}
 
 
 def parse_args(argv: list[str] | None = None) -> TrainSkillConfig:
@@ -313,6 +355,21 @@ def main(cfg: TrainSkillConfig) -> dict[str, Any]:
     backbone = load_backbone(
         cfg.encoder_config, weights=cfg.backbone_weights, seed=cfg.backbone_seed
     )
+    if cfg.train_backbone:  # raw frames through a backbone trained with the policy: no cache
+        rows, n_params, bad = train_end_to_end(
+            dataset=dataset,
+            backbone=backbone,
+            act_cfg=act_cfg,
+            cfg=cfg.train,
+            e2e=cfg.e2e,
+            run_dir=run_dir,
+            calibrate=cfg.backbone_weights is None,
+            resume=cfg.resume is not None,
+            skip_corrupt=cfg.skip_corrupt,
+            log=log,
+        )
+        skipped = [(str(p), why) for p, why in dataset.skipped] + bad
+        return _summary(run_dir, cfg, n_params, skipped, rows)
     from rich.progress import Progress
 
     with Progress(disable=cfg.quiet, transient=True) as progress:
@@ -411,6 +468,10 @@ def main(cfg: TrainSkillConfig) -> dict[str, Any]:
         start_step=start,
         quiet=cfg.quiet,
     )
+    return _summary(run_dir, cfg, n_params, skipped, rows)
+
+
+def _summary(run_dir: Path, cfg: TrainSkillConfig, n_params: int, skipped, rows) -> dict[str, Any]:
     summary = {"run_dir": str(run_dir), "steps": cfg.train.steps, "params": int(n_params)}
     summary["skipped"] = [{"path": path, "reason": why} for path, why in skipped]
     if rows:

@@ -3,7 +3,8 @@
 probabilities) and `text` (CLIP tokens -> embedding), plus the tokenizer's merges file.
 
 `chunk` traces the deployed step of `SkillPolicy` (`skills.act.policy.make_infer_fn`) batched:
-resize -> frozen backbone -> float16 features (as the trainer's feature cache stored them) ->
+resize -> backbone -> float16 features (as the trainer's feature cache stored them; float32 for a
+backbone trained end to end, whose trained params are the artifact's image weights) ->
 ACT with latent 0 -> denormalised actions and sigmoid end probabilities, with the state and action
 normalisation inside, so deploy runs no feature or normalisation code. The one step done outside
 is `runtime.policy.camera_input` (uint8 / 255, the cameras' declared mean 0 and std 1: the
@@ -51,7 +52,7 @@ from runtime.skill import (
 )
 from runtime.tokenizer import VOCAB_FILE
 from skills.act.model import PolicyInputs
-from skills.act.policy import SkillPolicy
+from skills.act.policy import SkillPolicy, feature_dtype
 from skills.data.proprio import episode_state
 from skills.encoders.tokenizer import DEFAULT_BPE_PATH
 
@@ -97,6 +98,7 @@ def make_chunk_fn(policy: SkillPolicy):
     encoder, model, cameras = policy.backbone.encoder, policy.model, policy.cfg.cameras
     size = encoder.cfg.image_size
     use_text = policy.cfg.cross_attention
+    feats_dtype = feature_dtype(policy.backbone)
 
     def features(enc_params, images):  # (B, H, W, 3) in [0, 1] -> (B, h, w, C)
         if images.shape[1:3] != (size, size):  # the resize of `features.preprocess_images`
@@ -117,7 +119,7 @@ def make_chunk_fn(policy: SkillPolicy):
         state = (inputs[PROPRIO] - params["norm/state_mean"]) / params["norm/state_std"]
         model_in = PolicyInputs(
             state=state,
-            features=feats.astype(jnp.float16),  # as stored in the training feature cache
+            features=feats.astype(feats_dtype),  # as training saw them (`feature_dtype`)
             text_emb=inputs[TEXT_EMB] if use_text else None,
         )
         out, _ = model.apply({"params": unflatten(params, "policy")}, model_in, train=False)

@@ -3,7 +3,9 @@
 The params are never trained. They come from a converted pretrained file (`weights`) or, where
 no weights exist (tests, benchmarks, machines without the files), from a seeded random init;
 either way their fingerprint goes into the feature-cache key and the checkpoint, and a policy
-refuses other weights.
+refuses other weights. The one exception is an end-to-end run (`skills.act.train_e2e`, the ACT
+baseline): its backbone is `trained`, its params are stored in the checkpoint, and `weights` /
+`seed` then record where training started.
 """
 
 from __future__ import annotations
@@ -38,8 +40,11 @@ class Backbone:
       text_encoder: CLIP text encoder (same params), or None for non-CLIP backbones.
       params: frozen params.
       fingerprint: `params_fingerprint(params)`.
-      weights: file the params were loaded from, or None (random init from `seed`).
+      weights: file the params were loaded from, or None (random init from `seed`); for a
+        trained backbone, the file its training started from.
       seed: init seed when `weights` is None.
+      trained: the params were trained with the policy (end to end) and come from the policy's
+        checkpoint; features then reach the policy in float32 (no float16 feature cache).
     """
 
     cfg: EncoderConfig
@@ -49,11 +54,19 @@ class Backbone:
     fingerprint: str
     weights: str | None
     seed: int
+    trained: bool = False
     _text_cache: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
 
     def info(self) -> dict[str, Any]:
-        """What a checkpoint records about the backbone."""
-        return {"fingerprint": self.fingerprint, "weights": self.weights, "seed": self.seed}
+        """What a checkpoint records about the backbone ("trained" only for a trained one)."""
+        info: dict[str, Any] = {
+            "fingerprint": self.fingerprint,
+            "weights": self.weights,
+            "seed": self.seed,
+        }
+        if self.trained:
+            info["trained"] = True
+        return info
 
     def encoder_json(self) -> dict[str, Any]:
         return dataclasses.asdict(self.cfg)
@@ -144,10 +157,20 @@ def backbone_from_meta(
 ) -> Backbone:
     """The backbone a checkpoint was trained with (re-made from its recorded source or `params`).
 
+    A trained backbone (`backbone["trained"]`) has no source to re-make it from: its `params`
+    (the checkpoint's) are required.
+
     Raises:
-      ValueError: when the resulting weights' fingerprint differs from the recorded one.
+      ValueError: when the resulting weights' fingerprint differs from the recorded one, or a
+        trained backbone comes without params.
     """
     cfg = EncoderConfig(**encoder)
+    trained = bool(backbone.get("trained", False))
+    if params is None and trained:
+        raise ValueError(
+            "the backbone was trained with the policy (end to end) and its params are not in "
+            "this checkpoint; pass them, or load a checkpoint that stores them"
+        )
     if params is None:
         b = load_backbone(cfg, weights=backbone.get("weights"), seed=int(backbone.get("seed", 0)))
     else:
@@ -158,8 +181,9 @@ def backbone_from_meta(
             text_encoder=txt,
             params=params,
             fingerprint=params_fingerprint(params),
-            weights=None,
+            weights=backbone.get("weights") if trained else None,
             seed=int(backbone.get("seed", 0)),
+            trained=trained,
         )
     if b.fingerprint != backbone["fingerprint"]:
         raise ValueError(

@@ -1,7 +1,8 @@
 """Skill checkpoints: policy params (+ optimizer state) and the JSON that rebuilds the policy.
 
 An orbax `CheckpointManager` folder (`<run>/checkpoints/<step>/`) with two items:
-- `state`: {"params", "opt_state", "step"} (orbax StandardSave);
+- `state`: {"params", "opt_state", "step"} (orbax StandardSave), plus "backbone_params" when the
+  backbone was trained with the policy (`skills.act.train_e2e`);
 - `meta`: JSON with the ACTConfig, the data spec, the encoder config and the fingerprint of the
   frozen backbone weights the features came from, the per-dimension normalisation stats, and the
   frame rate of the training data (`fps`: one action per recorded frame, so the deployed policy
@@ -9,6 +10,9 @@ An orbax `CheckpointManager` folder (`<run>/checkpoints/<step>/`) with two items
 So a checkpoint reloads without the experiment file, and a policy refuses backbone weights other
 than those it was trained on. The backbone weights themselves are not stored (they are frozen and
 large); `meta["backbone"]` says where they came from (a weights file, or a seed for random init).
+An end-to-end run's backbone is part of what was trained: its params are stored in `state`, and
+`meta["backbone"]` has `"trained": true` and the stored params' fingerprint (so each checkpoint
+step carries its own meta).
 """
 
 from __future__ import annotations
@@ -48,6 +52,7 @@ class SkillCheckpoint:
       opt_state: optimizer state (only when restored with a target).
       fps: frames per second of the training data, the rate the policy acts at (None: a
         checkpoint from before the rate was recorded).
+      backbone_params: the trained backbone's params (end-to-end runs), else None.
     """
 
     act: ACTConfig
@@ -59,6 +64,7 @@ class SkillCheckpoint:
     step: int
     opt_state: Any = None
     fps: float | None = None
+    backbone_params: Params = None
 
 
 def make_meta(
@@ -98,18 +104,33 @@ def checkpoint_dir(path: str | os.PathLike) -> Path:
 
 
 class CheckpointWriter:
-    """Saves `state` + `meta` every call; keeps the newest `max_to_keep`."""
+    """Saves `state` + `meta` every call; keeps the newest `max_to_keep`.
+
+    `save(..., backbone_params=, meta=)` stores a trained backbone beside the policy, with this
+    step's own meta (its fingerprint changes as it trains).
+    """
 
     def __init__(self, directory: str | os.PathLike, meta: dict[str, Any], max_to_keep: int = 3):
         self._mngr = _manager(Path(directory).absolute(), create=True, max_to_keep=max_to_keep)
         self._meta = meta
 
-    def save(self, step: int, params: Params, opt_state: Any):
+    def save(
+        self,
+        step: int,
+        params: Params,
+        opt_state: Any,
+        *,
+        backbone_params: Params = None,
+        meta: dict[str, Any] | None = None,
+    ):
         state = {"params": params, "opt_state": opt_state, "step": step}
+        if backbone_params is not None:
+            state["backbone_params"] = backbone_params
+        meta = self._meta if meta is None else meta
         self._mngr.save(
             step,
             args=ocp.args.Composite(
-                state=ocp.args.StandardSave(state), meta=ocp.args.JsonSave(self._meta)
+                state=ocp.args.StandardSave(state), meta=ocp.args.JsonSave(meta)
             ),
             force=True,
         )
@@ -160,7 +181,8 @@ def load_checkpoint(
       path: run folder or its `checkpoints/` folder.
       step: which step (default the newest).
       target: optional {"params", "opt_state", "step"} pytree (arrays or ShapeDtypeStructs) to
-        restore into, for resuming; its shapes must match the checkpoint's.
+        restore into, for resuming; its shapes must match the checkpoint's (with
+        "backbone_params" for an end-to-end checkpoint).
 
     Returns:
       The checkpoint.
@@ -193,6 +215,7 @@ def load_checkpoint(
         step=int(state["step"]),
         opt_state=state.get("opt_state"),
         fps=None if meta.get("fps") is None else float(meta["fps"]),
+        backbone_params=state.get("backbone_params"),
     )
 
 

@@ -8,6 +8,9 @@ per distinct text (`Backbone.text_embeddings`) and enter the call as an array, s
 task text never recompiles. `SkillRunner` adds the deployment loop (`runtime.skill.ChunkExecutor`:
 temporal ensembling by default, and the end rule fed once per prediction).
 
+A backbone trained with the policy (`Backbone.trained`, end-to-end runs) comes from the checkpoint
+and hands its features to the policy in float32, as its training did (`feature_dtype`).
+
 Rate: one action per recorded frame. A policy acts at its training data's frame rate
 (`SkillPolicy.fps`, from the checkpoint): call `SkillRunner.step` once per frame period and hold
 each action for `runtime.skill.hold_steps(policy.fps, control_hz)` control steps.
@@ -65,6 +68,12 @@ class SkillObservation:
         raise TypeError(f"cannot read images and qpos from a {type(obs).__name__} observation")
 
 
+def feature_dtype(backbone: Backbone) -> Any:
+    """The dtype the policy was trained on for this backbone's features: float16 for a frozen
+    backbone (its feature cache's dtype), float32 for one trained end to end (no cache)."""
+    return jnp.float32 if backbone.trained else jnp.float16
+
+
 def make_infer_fn(
     model: Any,
     backbone: Backbone,
@@ -80,6 +89,7 @@ def make_infer_fn(
     `skills.data.proprio.state_from_qpos(qpos, proprio)`. `text_emb` is (n_texts, D) or None.
     """
     feature_fn = make_feature_fn(backbone.encoder)
+    feats_dtype = feature_dtype(backbone)
     s_mean, s_std = jnp.asarray(norm_stats["state"].mean), jnp.asarray(norm_stats["state"].std)
     a_mean, a_std = jnp.asarray(norm_stats["action"].mean), jnp.asarray(norm_stats["action"].std)
 
@@ -89,7 +99,7 @@ def make_infer_fn(
             feats = feature_fn(enc_params, jnp.stack(images))  # (n_cam, h, w, C)
         else:
             feats = jnp.concatenate([feature_fn(enc_params, im[None]) for im in images])
-        feats = feats.astype(jnp.float16)  # as stored in the training feature cache
+        feats = feats.astype(feats_dtype)  # as training saw them (`feature_dtype`)
         state = state_from_qpos(qpos.astype(jnp.float32), proprio)
         state = (state - s_mean) / s_std
         inputs = PolicyInputs(
@@ -213,14 +223,17 @@ def load_policy(
     Args:
       path: checkpoint location.
       step: which step (default newest).
-      enc_params: backbone params; default: re-made from the checkpoint's record (weights file or
-        init seed). Either way their fingerprint must equal the recorded one.
+      enc_params: backbone params; default: the checkpoint's trained backbone (end-to-end runs),
+        else re-made from its record (weights file or init seed). Either way their fingerprint
+        must equal the recorded one.
       max_traces: see `SkillPolicy`.
 
     Raises:
       CheckpointError: missing / foreign checkpoint, params or backbone mismatch.
     """
     ckpt = load_checkpoint(path, step=step)
+    if enc_params is None:
+        enc_params = ckpt.backbone_params  # None unless the backbone was trained
     try:
         backbone = backbone_from_meta(ckpt.encoder, ckpt.backbone, enc_params)
     except (ValueError, FileNotFoundError) as e:
