@@ -251,7 +251,7 @@ def get_config(preset: Preset = "default") -> TrainSkillConfig:
             ),
             name="cpu",
         )
-    if preset == "cpu-e2e":
+    if preset == "cpu-e2e":  # ResNet-18 forward + backward dominates a CPU step: 64 px, batch 8
         return TrainSkillConfig(
             preset="cpu-e2e",
             backbone="resnet18",
@@ -260,7 +260,7 @@ def get_config(preset: Preset = "default") -> TrainSkillConfig:
             train_backbone=True,
             act=CPU_ACT,
             train=TrainConfig(
-                steps=6_000,
+                steps=4_000,
                 batch_size=8,
                 lr=1e-4,
                 warmup_steps=500,

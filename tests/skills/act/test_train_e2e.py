@@ -191,16 +191,22 @@ def test_batchnorm_calibration_normalises_every_layer():
     images = np.random.default_rng(0).integers(0, 255, (24, 40, 40, 3), dtype=np.uint8)
     calibrated = calibrate_batchnorm(encoder, params, images)
     assert params["bn1"]["mean"].sum() == 0  # the input tree is not modified
-    outputs = {}
 
-    def record(next_fun, args, kwargs, context):
-        out = next_fun(*args, **kwargs)
-        if isinstance(context.module, FrozenBatchNorm):
-            outputs[context.module.path] = out
-        return out
+    @jax.jit
+    def bn_outputs(p, im):  # every BN's output in the frozen forward
+        outputs = {}
 
-    with nn.intercept_methods(record):
-        encoder(calibrated, preprocess_images(jnp.asarray(images), encoder.cfg.image_size))
+        def record(next_fun, args, kwargs, context):
+            out = next_fun(*args, **kwargs)
+            if isinstance(context.module, FrozenBatchNorm):
+                outputs[context.module.path] = out
+            return out
+
+        with nn.intercept_methods(record):
+            encoder(p, preprocess_images(im, encoder.cfg.image_size))
+        return outputs
+
+    outputs = bn_outputs(calibrated, jnp.asarray(images))
     assert len(outputs) == len(batchnorm_paths(encoder, params)) == 12
     for path, out in outputs.items():  # scale 1, bias 0 at init: the output is standardised
         np.testing.assert_allclose(out.mean((0, 1, 2)), 0.0, atol=1e-4, err_msg=str(path))
@@ -227,7 +233,7 @@ def test_optimizer_groups_and_backbone_lr():
     train = TrainConfig(lr=1e-3, weight_decay=0.0)
     opt = make_e2e_optimizer(train, E2EConfig(backbone_lr=1e-5), optimizer_labels(model))
     grads = jax.tree.map(jnp.ones_like, params)
-    updates, _ = opt.update(grads, opt.init(params), params)
+    updates = jax.jit(lambda g, p: opt.update(g, opt.init(p), p)[0])(grads, params)
     top = lambda tree: max(float(jnp.abs(x).max()) for x in jax.tree.leaves(tree))  # noqa: E731
     np.testing.assert_allclose(top(updates["policy"]), 1e-3, rtol=1e-3)
     np.testing.assert_allclose(top(updates["backbone"]["conv1"]), 1e-5, rtol=1e-3)
