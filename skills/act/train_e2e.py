@@ -77,9 +77,13 @@ from skills.types import Metrics, Params
 
 @functools.lru_cache(maxsize=8)
 def compiled_e2e_steps(
-    act_cfg: ACTConfig, spec: ACTSpec, encoder: Any, opt_cfg: TrainConfig, e2e: E2EConfig,
+    act_cfg: ACTConfig,
+    spec: ACTSpec,
+    encoder: Any,
+    opt_cfg: TrainConfig,
+    e2e: E2EConfig,
     gather: bool,
-):  # fmt: skip
+):
     """Jitted (train_step, eval_step) of the end-to-end model, built once per key; with `gather`
     they take `(x, arrays, frames, idx, is_pad, ...)` (as `train.compiled_steps`)."""
     model = make_e2e_model(act_cfg, spec, encoder)
