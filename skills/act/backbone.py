@@ -152,6 +152,20 @@ def load_backbone(
     )
 
 
+# The repository root: shipped skills record their backbone file relative to it.
+REPO_ROOT = Path(__file__).resolve().parents[2]
+
+
+def resolve_weights(weights: str | None) -> str | None:
+    """A recorded backbone file as a path that exists here: as recorded, else (a relative path, as
+    shipped checkpoints record `checkpoints/clip-sim/...`) under the repository root. The
+    fingerprint check after loading is what guarantees it is the same file."""
+    if weights is None or Path(weights).exists() or Path(weights).is_absolute():
+        return weights
+    in_repo = REPO_ROOT / weights
+    return str(in_repo) if in_repo.exists() else weights
+
+
 def backbone_from_meta(
     encoder: dict[str, Any], backbone: dict[str, Any], params: Any = None
 ) -> Backbone:
@@ -172,7 +186,8 @@ def backbone_from_meta(
             "this checkpoint; pass them, or load a checkpoint that stores them"
         )
     if params is None:
-        b = load_backbone(cfg, weights=backbone.get("weights"), seed=int(backbone.get("seed", 0)))
+        weights = resolve_weights(backbone.get("weights"))
+        b = load_backbone(cfg, weights=weights, seed=int(backbone.get("seed", 0)))
     else:
         enc, txt = make_clip(cfg) if cfg.backbone == "clip" else (make_image_encoder(cfg), None)
         b = Backbone(

@@ -81,3 +81,37 @@ def test_eval_skill_writes_its_report_and_guards_demo_seeds(trained, tmp_path):
     assert "| id |" in (tmp_path / "EVAL.md").read_text()
     assert (tmp_path / "contact_sheet_id.png").stat().st_size > 0
     assert (tmp_path / "videos" / f"id_{SEED}.mp4").stat().st_size > 0
+
+
+def test_a_shipped_skill_is_small_loads_anywhere_and_keeps_its_demo_seeds(trained, tmp_path):
+    from experiments import ship_skill
+    from skills.act.checkpoint import load_meta
+
+    root, summary = trained
+    out = tmp_path / "skills" / "button_press"
+    shipped = ship_skill.main([summary["run_dir"], "--out", str(out)])
+    assert shipped["task"] == "button_press" and (out / "command.txt").is_file()
+    demos = json.loads((out / "demos.json").read_text())
+    assert demos["seeds"] == [["id", SEED]] and demos["image_size"] == SIZE and demos["fps"] == HZ
+    meta, _ = load_meta(out)
+    assert meta["backbone"]["weights"] is None  # the smoke backbone: a seeded init, no file
+    a, b = load_policy(summary["run_dir"]), load_policy(out)
+    obs = {"images": {c: np.zeros((SIZE, SIZE, 3), np.uint8) for c in a.cfg.cameras},
+           "qpos": demo_qpos(root)}  # fmt: skip
+    np.testing.assert_array_equal(a(obs, ["door button"])[0], b(obs, ["door button"])[0])
+    args = [str(out), "--episodes", "1", "--no-progress", "--seed", str(SEED),
+            "--out", str(tmp_path / "e")]  # fmt: skip
+    with pytest.raises(ValueError, match="training demonstrations"):
+        eval_skill.main(args)
+
+
+def demo_qpos(root):
+    return read_episode(root / "demos" / "episode_0.hdf5", images=False).qpos[0]
+
+
+def test_recorded_backbone_files_resolve_in_the_repository():
+    from skills.act.backbone import REPO_ROOT, resolve_weights
+
+    rel = "checkpoints/clip-sim/clip_sim.msgpack"
+    assert resolve_weights(rel) == str(REPO_ROOT / rel) and resolve_weights(None) is None
+    assert resolve_weights("/nowhere/x.msgpack") == "/nowhere/x.msgpack"
