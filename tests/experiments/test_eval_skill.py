@@ -109,9 +109,10 @@ def demo_qpos(root):
     return read_episode(root / "demos" / "episode_0.hdf5", images=False).qpos[0]
 
 
-def test_recorded_backbone_files_resolve_in_the_repository():
+def test_recorded_backbone_files_resolve_in_the_repository(tmp_path, monkeypatch):
     from skills.act.backbone import REPO_ROOT, resolve_weights
 
     rel = "checkpoints/clip-sim/clip_sim.msgpack"
+    monkeypatch.chdir(tmp_path)  # anywhere but the repository
     assert resolve_weights(rel) == str(REPO_ROOT / rel) and resolve_weights(None) is None
     assert resolve_weights("/nowhere/x.msgpack") == "/nowhere/x.msgpack"
