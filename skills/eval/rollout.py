@@ -29,6 +29,7 @@ import numpy as np
 
 from envs import robot
 from envs.scenes.base import Scene, SceneVariant
+from runtime.skill import hold_steps
 from skills.act.policy import SkillObservation
 from skills.learned import action_to_command
 from wbc.command import CommandLimits
@@ -72,18 +73,17 @@ class ClosedLoopConfig:
     record_frames: bool = False
 
     def __post_init__(self):
-        if not (self.control_hz > 0 and self.policy_hz > 0):
-            raise ValueError(f"rates must be > 0, got {self.control_hz}, {self.policy_hz}")
-        k = self.control_hz / self.policy_hz
-        if k < 1 or abs(k - round(k)) > 1e-6:
+        try:
+            hold_steps(self.policy_hz, self.control_hz)
+        except ValueError as e:  # the runtime's rate rule, in this config's words
             raise ValueError(
                 f"policy_hz {self.policy_hz} must divide control_hz {self.control_hz} (the policy "
-                "acts at the demonstrations' frame rate)"
-            )
+                f"acts at the demonstrations' frame rate): {e}"
+            ) from e
 
     @property
     def hold_steps(self) -> int:
-        return int(round(self.control_hz / self.policy_hz))
+        return hold_steps(self.policy_hz, self.control_hz)
 
 
 @dataclasses.dataclass(frozen=True)
