@@ -17,6 +17,7 @@ from skills.data.lerobot.v3_layout import lerobot_task
 from skills.data.synthetic import make_synthetic_episode, write_synthetic_dataset
 
 IMAGE_TOL = 6.0  # mean |error| [0..255] that lossy yuv420p coding of these flat images stays under
+FPS = make_synthetic_episode(0).fps  # the synthetic demos' rate, whatever its default becomes
 
 
 def _demos(tmp_path, n=3, length=20):
@@ -54,7 +55,7 @@ def test_round_trip_through_the_cli(tmp_path, capsys):
         ext = "mp4" if sub.startswith("videos") else "parquet"
         assert (out / sub / "chunk-001" / f"file-000.{ext}").is_file(), sub
     info = json.loads((out / "meta" / "info.json").read_text())
-    assert info["codebase_version"] == "v3.0" and info["fps"] == 50
+    assert info["codebase_version"] == "v3.0" and info["fps"] == FPS
     assert info["total_episodes"] == 3 and info["total_tasks"] == 3
     assert info["splits"] == {"train": "0:1", "val": "1:3"}
     assert info["features"]["observation.images.wrist"]["shape"] == [32, 32, 3]
@@ -305,7 +306,7 @@ def test_lerobot_package_opens_our_export(tmp_path):
     out = export_folder(data, tmp_path / "v3", ExportConfig(episodes_per_file=2))
     src = load_dataset(data).episodes
     ds = le.LeRobotDataset("wildlma/demos", root=out)
-    assert ds.num_episodes == 3 and len(ds) == 63 and ds.fps == 50
+    assert ds.num_episodes == 3 and len(ds) == 63 and ds.fps == FPS
     assert ds.meta.video_keys == ["observation.images.head", "observation.images.wrist"]
     offsets = np.cumsum([0] + [e.length for e in src])
     for ep_idx, frame in ((0, 0), (1, 19), (2, 0), (2, 22)):
@@ -320,7 +321,7 @@ def test_lerobot_package_opens_our_export(tmp_path):
             err = np.abs(img.transpose(1, 2, 0) * 255.0 - ep.images[cam][frame]).mean()
             assert err < IMAGE_TOL, (ep_idx, frame, cam, err)
     chunked = le.LeRobotDataset(
-        "wildlma/demos", root=out, delta_timestamps={"action": [i / 50 for i in range(5)]}
+        "wildlma/demos", root=out, delta_timestamps={"action": [i / FPS for i in range(5)]}
     )
     item = chunked[int(offsets[1] - 2)]  # two frames before episode 0 ends
     np.testing.assert_array_equal(item["action_is_pad"].numpy(), [0, 0, 1, 1, 1])
