@@ -51,6 +51,10 @@ class RolloutConfig:
       settle_seconds: unrecorded stand-still before the operator starts (the robot lands on
         its feet, objects settle).
       tail_seconds: recorded time after the operator finishes (the end of the demo at rest).
+      stop_after_success: in scenes whose success latches (a press), end the demo
+        `tail_seconds` after the detector first fires, as a teleoperator stops recording once
+        the task is done: the end label (the demo's last frames) then marks the event, so a
+        skill trained on it signals the end at the press, not after the expert's withdrawal.
     """
 
     control_hz: float = 50.0
@@ -58,6 +62,7 @@ class RolloutConfig:
     max_seconds: float | None = None
     settle_seconds: float = 0.5
     tail_seconds: float = 0.4
+    stop_after_success: bool = True
 
     def __post_init__(self):
         if self.control_hz <= 0 or self.record_hz <= 0:
@@ -177,7 +182,7 @@ def run_episode(
             break
         if scene.success_latches and step % cfg.record_every == 0:
             fired = fired or scene.success(model, data, variant)
-        if operator.finished:
+        if operator.finished or (fired and cfg.stop_after_success):
             tail -= 1
             if tail < 0:
                 break

@@ -54,3 +54,41 @@ def test_scripted_expert_grasps():
     expert = make_expert(scene, v, seed=0)
     r = run_episode(scene, v, model, data, ctl.DecoupledController(), expert, None, RolloutConfig())
     assert r.success and expert.finished
+
+
+class _Watched:
+    """The scene, counting detector calls until it first fires (one per recorded frame)."""
+
+    def __init__(self, scene):
+        self._scene, self.calls, self.fired_at = scene, 0, None
+
+    def __getattr__(self, name):
+        return getattr(self._scene, name)
+
+    def success(self, model, data, variant):
+        ok = self._scene.success(model, data, variant)
+        self.calls += 1
+        if ok and self.fired_at is None:
+            self.fired_at = self.calls - 1  # the recorded frame it fired on
+        return ok
+
+
+def test_a_latching_demo_ends_at_the_press():
+    base = make_scene("button_press")
+    v = base.sample(5, "id")
+    runs = {}
+    for stop in (True, False):
+        scene = _Watched(base)
+        model, data = base.build(v)
+        expert = make_expert(base, v, seed=5)
+        cfg = RolloutConfig(stop_after_success=stop)
+        r = run_episode(scene, v, model, data, ctl.DecoupledController(), expert, None, cfg)
+        runs[stop] = (r, expert.finished, scene.fired_at)
+    (short, short_done, fired), (full, full_done, _) = runs[True], runs[False]
+    assert short.success and full.success and full_done and not short_done
+    # the same episode up to the cut (deterministic physics), cut before the expert withdrew
+    n = short.length
+    assert n < full.length
+    np.testing.assert_array_equal(short.qpos, full.qpos[:n])
+    # it ends tail_seconds after the press (the last frames, the end label, hold the event)
+    assert fired is not None and n - 1 - fired <= cfg.tail_seconds * cfg.record_hz + 1
