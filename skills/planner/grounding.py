@@ -143,9 +143,9 @@ class Alternatives:
 class NoAlternative(PlanError):
     """Replanning cannot ground the word: every waypoint listing it has failed (or none lists it)."""
 
-    def __init__(self, alternatives: Alternatives):
+    def __init__(self, alternatives: Alternatives, context: Sequence[str] = ()):
         self.alternatives = alternatives
-        super().__init__([alternatives.message()])
+        super().__init__([alternatives.message(), *(c for c in context if c)])
 
 
 @dataclasses.dataclass(frozen=True)

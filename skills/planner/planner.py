@@ -23,7 +23,13 @@ from typing import Any
 from skills.interface import Precondition, SkillSpec, SymbolicState
 from skills.planner.coarse import Decomposer, LLMDecomposer
 from skills.planner.fine import LLMScorer, NodeScorer, SearchError, SearchResult, bfs_search
-from skills.planner.grounding import AmbiguousArgument, Grounder, Grounding, UnlistedArgument
+from skills.planner.grounding import (
+    AmbiguousArgument,
+    Grounder,
+    Grounding,
+    NoAlternative,
+    UnlistedArgument,
+)
 from skills.planner.llm import LLMClient
 from skills.planner.plan import Plan, PlanError, SkillCall, Task, validate_plan
 from skills.planner.prompts import task_text
@@ -74,6 +80,14 @@ class Grounded:
     searches: tuple[SearchResult, ...]
     groundings: tuple[tuple[int, str, Grounding], ...]
     replans: tuple[str, ...]
+
+
+class _NoPlace(Exception):
+    """The search for a place query found no waypoint left (all excluded)."""
+
+    def __init__(self, error: SearchError, query: str):
+        super().__init__(str(error))
+        self.error, self.query = error, query
 
 
 class _Unlisted(Exception):
@@ -166,19 +180,34 @@ class Planner:
                     f"{e.error.problems[0]}; replanning {e.query!r} among the waypoints that "
                     f"list it: {sorted(fits - avoid[e.query])}"
                 )
-            except SearchError as e:
-                why = replans[-1] if replans else ""
-                raise PlanError([f"no waypoint left to ground the tasks: {e}", why]) from None
+            except _NoPlace as e:
+                why = [f"no waypoint left for {e.query!r}: {e.error}", *replans[-1:]]
+                word = self._placed_word(tasks, e.query)
+                if word is None:
+                    raise PlanError(why) from None
+                # Say where the object could still be (or the nearest places and containers
+                # when only the failed waypoints list it) instead of only "nothing left".
+                listing = {w.id for w in graph.waypoints if self._fits(word, w.objects)}
+                failed = sorted(avoid.get(e.query, set()) & listing) or sorted(
+                    avoid.get(e.query, ())
+                )
+                alt = self.grounder.alternatives(word, graph.waypoints, failed)
+                raise NoAlternative(alt, why) from None
 
     def _fits(self, word: str, names: Sequence[str]) -> bool:
-        """Whether some listed name grounds `word` (an ambiguous fit counts: it is there)."""
-        try:
-            self.grounder.resolve(word, names)
-        except UnlistedArgument:
-            return False
-        except AmbiguousArgument:
-            return True
-        return True
+        return self.grounder.fits(word, names)
+
+    def _placed_word(self, tasks: Sequence[Task], query: str) -> str | None:
+        """The first object word a task of `query` grounds at its place (None: it has none)."""
+        for t in tasks:
+            if t.query != query or t.skill not in self.registry:
+                continue
+            spec = self.registry.spec(t.skill)
+            for arg in spec.text_args:
+                word = t.args.get(arg, "")
+                if word.strip() and not _from_hand(spec, arg):
+                    return word
+        return None
 
     def _check_listed_somewhere(
         self, tasks: Sequence[Task], graph: SceneGraph, start: SymbolicState
@@ -219,14 +248,17 @@ class Planner:
             idx = task_offset + k
             if t.query:
                 if t.query not in cache:
-                    cache[t.query] = bfs_search(
-                        graph,
-                        t.query,
-                        self.scorer,
-                        task=task_text(t),
-                        beam_width=self.beam_width,
-                        exclude=exclude.get(t.query, ()),
-                    )
+                    try:
+                        cache[t.query] = bfs_search(
+                            graph,
+                            t.query,
+                            self.scorer,
+                            task=task_text(t),
+                            beam_width=self.beam_width,
+                            exclude=exclude.get(t.query, ()),
+                        )
+                    except SearchError as e:
+                        raise _NoPlace(e, t.query) from None
                 node: str | None = cache[t.query].node
             else:
                 node = at

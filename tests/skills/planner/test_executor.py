@@ -141,6 +141,11 @@ def test_replan_stops_when_no_other_place_lists_the_object(home):
     assert not report.success
     assert "replanning found no alternative" in report.reason
     assert "'trash bin' is not listed at" in report.reason
+    # the error says where the operator could look instead (planner -> Grounder.alternatives)
+    assert (
+        "'trash bin' is listed only at kitchen/bin, given up after failing there" in report.reason
+    )
+    assert "nearest other waypoints: " in report.reason
     assert {s.call.target for s in report.steps if s.call.skill == "pick"} == {"kitchen/bin"}
 
 
