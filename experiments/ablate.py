@@ -175,7 +175,8 @@ def _run_facts(run: Path) -> tuple[str, int]:
 
 
 def _eval_json(run: Path, task: str) -> Path | None:
-    for p in (run / "eval" / task / "eval.json", run / "eval.json"):
+    # eval_skill's default place, a shipped skill's, an ablate cell folder's
+    for p in (run / "eval" / task / "eval.json", run / "eval.json", run / "eval" / "eval.json"):
         if p.is_file():
             return p
     return None

@@ -186,10 +186,11 @@ def success_table(
     records: Sequence[SkillResult], cells: Sequence[str], paper: dict[str, float] | None = None
 ) -> str:
     """Markdown: a row per cell, a column per (task, split) with k/n, rate and 95 % CI, the
-    average over the columns run (pooled Wilson CI), and the paper's number where it has one."""
+    average over the columns run (pooled Wilson CI), the training presets and steps behind the
+    row, and the paper's number where it has one."""
     cols = sorted({(r.task, r.split) for r in records}, key=lambda c: (c[0], c[1] != "id", c[1]))
     head = ["method", *(f"{t} {'O.O.D.' if s == 'ood' else 'I.D.'}" for t, s in cols)]
-    head += ["average (pooled 95 % CI)", "paper"]
+    head += ["average (pooled 95 % CI)", "training", "paper"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for cell in cells:
         mine = [r for r in records if r.cell == cell]
@@ -201,6 +202,7 @@ def success_table(
             row.append(f"{average_rate(mine):.1%} ({lo:.2f}–{hi:.2f}; {len(mine)} of {len(cols)})")
         else:
             row.append("not run")
+        row.append(", ".join(sorted({f"{r.preset} {r.train_steps}" for r in mine})) or "–")
         row.append(f"{paper[cell]:.1f} %" if paper and cell in paper else "–")
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines) + "\n"
@@ -229,3 +231,40 @@ def ordering(records: Sequence[SkillResult], better: str, worse: str) -> str:
         f"{better} {ka}/{na} ({ka / na:.0%}, {alo:.2f}–{ahi:.2f}) vs {worse} {kb}/{nb} "
         f"({kb / nb:.0%}, {blo:.2f}–{bhi:.2f}) on {len(cols)} task-split(s): {verdict}"
     )
+
+
+def success_plot(records: Sequence[SkillResult], cells: Sequence[str], path: Path | str) -> Path:
+    """Bars of success per (task, split) and cell, with the 95 % Wilson interval as error bars."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    cols = sorted({(r.task, r.split) for r in records}, key=lambda c: (c[0], c[1] != "id", c[1]))
+    cells = [c for c in cells if any(r.cell == c for r in records)]
+    width = 0.8 / max(1, len(cells))
+    fig, ax = plt.subplots(figsize=(2.5 + 1.2 * len(cols), 3.2))
+    for i, cell in enumerate(cells):
+        by_col = {(r.task, r.split): r for r in records if r.cell == cell}
+        xs, ys, lo, hi = [], [], [], []
+        for j, c in enumerate(cols):
+            if c in by_col:
+                r = by_col[c]
+                a, b = r.ci95
+                xs.append(j + (i - (len(cells) - 1) / 2) * width)
+                ys.append(r.rate)
+                lo.append(r.rate - a)
+                hi.append(b - r.rate)
+        ax.bar(xs, ys, width, yerr=np.array([lo, hi]), capsize=3, label=cell)
+    ax.set_xticks(range(len(cols)))
+    ax.set_xticklabels([f"{t}\n{'I.D.' if s == 'id' else 'O.O.D.'}" for t, s in cols], fontsize=8)
+    ax.set_ylim(0, 1.05)
+    ax.set_ylabel("success (95 % CI)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
