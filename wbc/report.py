@@ -62,7 +62,7 @@ def plot_run(run_dir: str | Path) -> list[Path]:
         a.legend()
         a.grid(alpha=0.3)
     fig.suptitle(run_dir.name)
-    written.append(_save(fig, out / "reward.png"))
+    written.append(save_figure(fig, out / "reward.png"))
 
     terms = sorted(
         {k for r in rows for k in r if k.startswith("reward/") or k.startswith("eval/reward/")}
@@ -83,7 +83,7 @@ def plot_run(run_dir: str | Path) -> list[Path]:
         for a in np.ravel(axes)[n:]:
             a.axis("off")
         fig.tight_layout()
-        written.append(_save(fig, out / "reward_terms.png"))
+        written.append(save_figure(fig, out / "reward_terms.png"))
 
     track = (
         "track/ee_pos_err",
@@ -102,14 +102,18 @@ def plot_run(run_dir: str | Path) -> list[Path]:
         a.grid(alpha=0.3)
         a.legend(fontsize=7)
     fig.tight_layout()
-    written.append(_save(fig, out / "tracking.png"))
+    written.append(save_figure(fig, out / "tracking.png"))
     return written
 
 
-def _save(fig, path: Path) -> Path:
-    fig.savefig(path, dpi=90)
+def save_figure(fig, path: str | Path, dpi: int = 90) -> Path:
+    """Lay out, write (making the folder) and close a matplotlib figure; returns the path."""
     import matplotlib.pyplot as plt
 
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path
 

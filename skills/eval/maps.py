@@ -19,6 +19,7 @@ from skills.data.episodes import read_episode
 from skills.encoders.api import load_pretrained
 from skills.encoders.simclip.evaluate import Probe
 from skills.encoders.simclip.io import SHIPPED_DIR, WEIGHTS_FILE, encoder_config_of
+from wbc.report import save_figure
 
 
 @dataclasses.dataclass(frozen=True)
@@ -96,9 +97,4 @@ def map_figure(maps: Sequence[TextMap], path: Path | str) -> Path:
         axes[r + 1, c].set_title(f"map of '{m.text}'", fontsize=7)
     for ax in axes.ravel():
         ax.axis("off")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from skills.eval.stats import wilson_interval
+from wbc.report import save_figure
 
 RESULTS_VERSION = 1
 
@@ -262,9 +263,4 @@ def success_plot(records: Sequence[SkillResult], cells: Sequence[str], path: Pat
     ax.set_ylim(0, 1.05)
     ax.set_ylabel("success (95 % CI)")
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=100)

@@ -15,6 +15,7 @@ import numpy as np
 
 from wbc.eval.grid import EvalConfig
 from wbc.eval.stats import EvalResult, ModeResult, Stat
+from wbc.report import save_figure
 
 # ----- serialisation -----------------------------------------------------------------------------
 
@@ -213,12 +214,7 @@ def workspace_plot(result: EvalResult | Sequence[ModeResult], path: str | Path) 
     for a in (ax0, ax1):
         a.grid(alpha=0.3)
         a.legend(fontsize=8)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def write_report(result: EvalResult, out_dir: str | Path) -> dict[str, Path]:
