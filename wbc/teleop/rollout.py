@@ -20,6 +20,7 @@ import numpy as np
 
 from envs import robot
 from envs.scenes.base import Scene, SceneVariant
+from runtime.skill import hold_steps
 from wbc.command import COMMAND_SIZE, Command
 
 
@@ -65,15 +66,15 @@ class RolloutConfig:
     stop_after_success: bool = True
 
     def __post_init__(self):
-        if self.control_hz <= 0 or self.record_hz <= 0:
-            raise ValueError(f"rates must be > 0, got {self.control_hz}, {self.record_hz}")
-        k = self.control_hz / self.record_hz
-        if k < 1 or abs(k - round(k)) > 1e-6:
-            raise ValueError(f"record_hz {self.record_hz} must divide control_hz {self.control_hz}")
+        # The rule a skill's actions are held by at deploy time: one recorded frame per action.
+        try:
+            hold_steps(self.record_hz, self.control_hz)
+        except ValueError as e:
+            raise ValueError(f"RolloutConfig record_hz / control_hz: {e}") from None
 
     @property
     def record_every(self) -> int:
-        return int(round(self.control_hz / self.record_hz))
+        return hold_steps(self.record_hz, self.control_hz)
 
 
 @dataclasses.dataclass(frozen=True)

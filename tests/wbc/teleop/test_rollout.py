@@ -92,3 +92,10 @@ def test_a_latching_demo_ends_at_the_press():
     np.testing.assert_array_equal(short.qpos, full.qpos[:n])
     # it ends tail_seconds after the press (the last frames, the end label, hold the event)
     assert fired is not None and n - 1 - fired <= cfg.tail_seconds * cfg.record_hz + 1
+
+
+def test_record_rate_must_divide_the_control_rate():
+    assert RolloutConfig(record_hz=25.0).record_every == 2
+    for hz in (30.0, 100.0, 0.0):
+        with pytest.raises(ValueError, match="RolloutConfig record_hz / control_hz"):
+            RolloutConfig(record_hz=hz)
