@@ -40,7 +40,7 @@ if not __package__:  # `python experiments/bench_wbc.py`: the repo root, for `ex
 
 import jax
 import numpy as np
-from jax.sharding import NamedSharding
+from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from envs.wrappers import RandomizationFn, wrap_for_training
@@ -166,10 +166,16 @@ def measure_env(
 
 
 def measure_our_ppo(
-    env: Any, cfg: PPOConfig, randomization_fn: RandomizationFn | None, iters: int, warmup: int
+    env: Any,
+    cfg: PPOConfig,
+    randomization_fn: RandomizationFn | None,
+    iters: int,
+    warmup: int,
+    mesh: Mesh | None = None,
 ) -> dict:
-    """Training env-steps/s of our jitted train step (rollout + SGD), compile excluded."""
-    mesh = make_mesh()
+    """Training env-steps/s of our jitted train step (rollout + SGD), compile excluded, with
+    the envs sharded over `mesh` (default: every device)."""
+    mesh = make_mesh() if mesh is None else mesh
     tenv = wrap_for_training(
         env, num_envs=cfg.num_envs, randomization_fn=randomization_fn, reset_mode=cfg.reset_mode
     )
