@@ -27,6 +27,7 @@ from skills.act.checkpoint import CheckpointWriter
 from skills.act.config import ACTConfig, ACTSpec
 from skills.act.loss import ACTBatch, act_eval_loss, act_loss
 from skills.act.model import ACT
+from skills.act.placement import Placement
 from skills.act.run_log import RunLogger
 from skills.data.chunks import flat_chunk_indices
 from skills.types import Metrics, Params
@@ -53,6 +54,8 @@ class TrainConfig:
       min_std: floor of the normalisation std.
       device_features_max_gb: keep the feature cache on the accelerator when it is smaller than
         this (sampled batches are then gathered on device); otherwise gather on the host.
+      devices: data parallel over the first n devices (`skills.act.placement`: state and
+        feature cache replicated, each batch split; `batch_size` must divide by n).
     """
 
     steps: int = 100_000
@@ -70,6 +73,7 @@ class TrainConfig:
     val_fraction: float = 0.1
     min_std: float = 1e-2
     device_features_max_gb: float = 8.0
+    devices: int = 1
 
     def __post_init__(self):
         for name in (
@@ -80,6 +84,7 @@ class TrainConfig:
             "ckpt_every",
             "keep_checkpoints",
             "val_frames",
+            "devices",
         ):
             if getattr(self, name) < 1:
                 raise ValueError(f"TrainConfig.{name} must be >= 1, got {getattr(self, name)}")
@@ -224,30 +229,31 @@ def fit(
     opt = make_optimizer(cfg)
     opt_state = opt.init(params) if opt_state is None else opt_state
     # The step donates its state: copy so the caller's params / opt_state stay valid. Everything
-    # is committed to one device up front: jit keys on committedness, and a state that becomes
-    # committed after the first step would compile the step a second time.
-    device = jax.devices()[0]
+    # is committed up front (to one device, or replicated over the data mesh): jit keys on
+    # committedness, and a state that becomes committed after the first step would compile the
+    # step a second time.
+    place = Placement.make(cfg.devices, cfg.batch_size)
     state = TrainState(step=jnp.asarray(start_step, jnp.int32), params=params, opt_state=opt_state)
-    state = jax.device_put(_copy_tree(state), device)
+    state = place.put_replicated(_copy_tree(state))
     k = act_cfg.chunk_size
     gb = arrays.features.size * arrays.features.dtype.itemsize / 2**30
     on_device = gb <= cfg.device_features_max_gb
     jit_step, jit_eval = compiled_steps(model.cfg, model.spec, _optimizer_key(cfg), on_device)
     if on_device:
-        dev_arrays = jax.device_put(arrays, device)
+        dev_arrays = place.put_replicated(arrays)
 
         def train_step(state, frames, idx, pad, key):
-            return jit_step(state, dev_arrays, frames, idx, pad, key)
+            return jit_step(state, dev_arrays, *place.put_batch((frames, idx, pad)), key)
 
         def evaluate(params, frames, idx, pad):
-            return jit_eval(params, dev_arrays, frames, idx, pad)
+            return jit_eval(params, dev_arrays, *place.put_batch((frames, idx, pad)))
     else:  # gather on the host (features may be a memmap larger than device memory)
 
         def train_step(state, frames, idx, pad, key):
-            return jit_step(state, gather_batch(arrays, frames, idx, pad), key)
+            return jit_step(state, place.put_batch(gather_batch(arrays, frames, idx, pad)), key)
 
         def evaluate(params, frames, idx, pad):
-            return jit_eval(params, gather_batch(arrays, frames, idx, pad))
+            return jit_eval(params, place.put_batch(gather_batch(arrays, frames, idx, pad)))
 
     train_pool = episode_frames(lengths, train_eps)
     val_frames = _val_frames(lengths, val_eps, cfg.val_frames, cfg.batch_size)
