@@ -128,6 +128,11 @@ def fit_e2e(
     Returns:
       (final state, logged rows).
     """
+    if cfg.devices != 1:  # its frames and BN calibration run on one device for now
+        raise ValueError(
+            f"TrainConfig.devices = {cfg.devices}: end-to-end backbone training runs on one "
+            "device (data parallel is for training on cached features)"
+        )
     opt = make_e2e_optimizer(cfg, e2e, optimizer_labels(model))
     opt_state = opt.init(params) if opt_state is None else opt_state
     device = jax.devices()[0]  # committed up front: see `train.fit`
