@@ -36,14 +36,18 @@ from wbc.command import CommandLimits
 from wbc.task.config import FALL_HEIGHT, FALL_UPRIGHT
 from wbc.teleop.rollout import LowLevelController, robot_state_index
 
-END_SIGNAL, TIMEOUT, FALL, NON_FINITE, DIVERGED = (
+END_SIGNAL, TIMEOUT, FALL, NON_FINITE, DIVERGED, SOLVED_AT_START = (
     "end_signal",
     "timeout",
     "fall",
     "non_finite",
     "diverged",
+    "solved_at_start",
 )
-END_REASONS = (END_SIGNAL, TIMEOUT, FALL, NON_FINITE, DIVERGED)
+# SOLVED_AT_START: the detector held once the robot had settled, before the skill acted (e.g. a
+# button plate within the resting gripper's reach): the skill is not tested there, and such an
+# episode counts neither as a success nor as a trial (`skills.eval.stats.summarize`).
+END_REASONS = (END_SIGNAL, TIMEOUT, FALL, NON_FINITE, DIVERGED, SOLVED_AT_START)
 
 
 class ClosedLoopPolicy(Protocol):
@@ -189,6 +193,12 @@ def run_closed_loop(
         mujoco.mj_step(model, data, nstep=substeps)
 
     n_decisions = int(round(max_s * cfg.policy_hz))
+    if scene.success(model, data, variant):
+        return ClosedLoopEpisode(
+            seed=int(variant.seed), split=str(variant.split), success=False, end_reason=SOLVED_AT_START,
+            seconds=0.0, first_success_s=0.0, decisions=0, end_prob=np.zeros(0, np.float32),
+            actions=np.zeros((0, 11), np.float32),
+        )  # fmt: skip
     end_probs, actions, frames = [], [], {}
     first_success, fired, reason = None, False, TIMEOUT
     executed = 0  # decisions whose action ran for its hold steps

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from skills.eval.rollout import END_REASONS, ClosedLoopEpisode
+from skills.eval.rollout import END_REASONS, SOLVED_AT_START, ClosedLoopEpisode
 
 # The end signal is on time when it stops a successful episode within this long of the
 # detector's first success (the issue's target: >= 90 % of successful episodes).
@@ -31,10 +31,15 @@ def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, flo
 
 
 def summarize(episodes: Sequence[ClosedLoopEpisode]) -> dict[str, Any]:
-    """One split's numbers (JSON-able)."""
+    """One split's numbers (JSON-able). Episodes solved before the skill acted are not trials:
+    they are counted apart (`solved_at_start`) and left out of every rate."""
+    if not episodes:
+        raise ValueError("summarize needs at least one episode")
+    free = sum(e.end_reason == SOLVED_AT_START for e in episodes)
+    episodes = [e for e in episodes if e.end_reason != SOLVED_AT_START]
     n = len(episodes)
     if n == 0:
-        raise ValueError("summarize needs at least one episode")
+        raise ValueError(f"every one of the {free} episodes was solved before the skill acted")
     wins = [e for e in episodes if e.success]
     lo, hi = wilson_interval(len(wins), n)
     delays = [e.stop_delay_s for e in wins if e.stop_delay_s is not None]
@@ -42,11 +47,14 @@ def summarize(episodes: Sequence[ClosedLoopEpisode]) -> dict[str, Any]:
     times = [e.seconds for e in wins]
     return {
         "episodes": n,
+        "solved_at_start": free,
         "successes": len(wins),
         "success_rate": round(len(wins) / n, 4),
         "success_ci95": [round(lo, 4), round(hi, 4)],
         "completion_s_median": round(float(np.median(times)), 3) if times else None,
-        "end_reasons": {r: sum(e.end_reason == r for e in episodes) for r in END_REASONS},
+        "end_reasons": {
+            r: sum(e.end_reason == r for e in episodes) for r in END_REASONS if r != SOLVED_AT_START
+        },
         "false_early_stops": sum(e.false_early_stop for e in episodes),
         "false_early_stop_rate": round(sum(e.false_early_stop for e in episodes) / n, 4),
         "successes_signalled": len(delays),
@@ -62,8 +70,9 @@ def markdown_table(summaries: dict[str, dict[str, Any]], title: str) -> str:
         f"# {title}",
         "",
         "| split | success | 95 % CI | median time (s) | end signal / timeout / fall / "
-        "non-finite / diverged | false early stops | stopped within 1 s of success |",
-        "|---|---|---|---|---|---|---|",
+        "non-finite / diverged | false early stops | stopped within 1 s of success "
+        "| solved before the skill acted (not counted) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for split, s in summaries.items():
         r = s["end_reasons"]
@@ -72,7 +81,8 @@ def markdown_table(summaries: dict[str, dict[str, Any]], title: str) -> str:
             f"| {split} | {s['successes']}/{s['episodes']} ({s['success_rate']:.0%}) "
             f"| {s['success_ci95'][0]:.2f}–{s['success_ci95'][1]:.2f} "
             f"| {s['completion_s_median'] if s['completion_s_median'] is not None else '–'} "
-            f"| {' / '.join(str(r[k]) for k in END_REASONS)} "
-            f"| {s['false_early_stops']} | {within}/{s['successes']} |"
+            f"| {' / '.join(str(r[k]) for k in END_REASONS if k != SOLVED_AT_START)} "
+            f"| {s['false_early_stops']} | {within}/{s['successes']} "
+            f"| {s.get('solved_at_start', 0)} |"
         )
     return "\n".join(lines) + "\n"

@@ -87,7 +87,7 @@ class Rollout:
       images: camera -> (T, H, W, 3) uint8 (empty without a renderer).
       command: (T, 11) commands sent (wbc.command layout).
       success: the scene's success detector at the end (at any recorded step for scenes whose
-        success latches, e.g. a button press).
+        success latches, e.g. a button press); False when it already held after the settle.
       seconds: simulated episode time (recorded part).
       retries: expert recoveries used (0 for non-scripted operators).
       diverged: physics went non-finite (the episode was cut there).
@@ -157,6 +157,9 @@ def run_episode(
         data.ctrl[:] = controller(data, hold)
         mujoco.mj_step(model, data, nstep=substeps)
     operator.reset(model, data)  # re-anchor on the settled pose
+    # Solved before the operator acted (a plate within the resting gripper's reach): not a
+    # demonstration of the task, whatever happens next.
+    solved_at_start = scene.success(model, data, variant)
 
     qpos, qvel, cmds, frames = [], [], [], {}
     n_steps = int(round(max_s * cfg.control_hz))
@@ -187,7 +190,9 @@ def run_episode(
             tail -= 1
             if tail < 0:
                 break
-    success = (not diverged) and (fired or scene.success(model, data, variant))
+    success = (
+        not diverged and not solved_at_start and (fired or scene.success(model, data, variant))
+    )
     command = np.stack(cmds) if cmds else np.zeros((0, COMMAND_SIZE), np.float32)
     return Rollout(
         qpos=np.stack(qpos).astype(np.float32),

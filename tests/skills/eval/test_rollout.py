@@ -12,6 +12,7 @@ from envs.scenes import make_scene
 from skills.eval.rollout import (
     END_SIGNAL,
     NON_FINITE,
+    SOLVED_AT_START,
     TIMEOUT,
     ClosedLoopConfig,
     run_closed_loop,
@@ -109,3 +110,24 @@ def test_standing_still_times_out_and_non_finite_actions_end_the_episode(button_
 def test_policy_rate_must_divide_the_control_rate():
     with pytest.raises(ValueError, match="must divide control_hz"):
         ClosedLoopConfig(policy_hz=30.0)
+
+
+class _AlreadyDone:
+    """The scene with its detector holding from the start (e.g. a plate within resting reach)."""
+
+    def __init__(self, scene):
+        self._scene = scene
+
+    def __getattr__(self, name):
+        return getattr(self._scene, name)
+
+    def success(self, model, data, variant):
+        return True
+
+
+def test_a_scene_solved_before_the_skill_acts_is_not_a_trial(button_demo):
+    scene, variant, demo = button_demo
+    policy = Replay(demo.command)
+    ep = _closed_loop(_AlreadyDone(scene), variant, policy)
+    assert ep.end_reason == SOLVED_AT_START and not ep.success and ep.decisions == 0
+    assert policy.qpos == []  # the policy never stepped

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from skills.eval.rollout import END_SIGNAL, FALL, TIMEOUT, ClosedLoopEpisode
+from skills.eval.rollout import END_SIGNAL, FALL, SOLVED_AT_START, TIMEOUT, ClosedLoopEpisode
 from skills.eval.stats import markdown_table, summarize, wilson_interval
 
 
@@ -47,3 +47,47 @@ def test_summary_counts_end_reasons_false_stops_and_timeliness():
     assert "| id | 3/5 (60%)" in table and "| 1 | 1/3 |" in table
     with pytest.raises(ValueError):
         summarize([])
+
+
+def test_episodes_solved_at_start_are_not_trials():
+    eps = [
+        _ep(True, END_SIGNAL, first=1.0),
+        _ep(False, TIMEOUT),
+        _ep(False, SOLVED_AT_START, 0.0, 0.0),
+    ]
+    s = summarize(eps)
+    assert (s["episodes"], s["successes"], s["solved_at_start"]) == (2, 1, 1)
+    assert s["success_ci95"] == [round(x, 4) for x in wilson_interval(1, 2)]
+    assert SOLVED_AT_START not in s["end_reasons"]
+    assert markdown_table({"id": s}, "t").rstrip().endswith("| 1 |")
+    with pytest.raises(ValueError, match="every one of the 1 episodes was solved"):
+        summarize(eps[2:])
+
+
+def test_resummarize_marks_old_episodes_solved_at_start(tmp_path):
+    import json
+
+    from skills.eval.resummarize import resummarize
+
+    def row(seed, success, reason, first):
+        return {"seed": seed, "split": "ood", "success": success, "end_reason": reason,
+                "seconds": 3.0, "first_success_s": first, "decisions": 5, "max_end_prob": 0.9}  # fmt: skip
+
+    rows = [
+        row(0, True, "end_signal", 0.0),
+        row(1, True, "end_signal", 1.2),
+        row(2, False, "timeout", None),
+    ]
+    path = tmp_path / "eval.json"
+    path.write_text(json.dumps({"splits": {"ood": {"successes": 2, "episodes": 3}},
+                                "episodes": {"ood": rows}}))  # fmt: skip
+    (tmp_path / "EVAL.md").write_text("# title\n\nold\n")
+    doc = resummarize(path)
+    s = doc["splits"]["ood"]
+    assert (s["successes"], s["episodes"], s["solved_at_start"]) == (1, 2, 1)
+    assert doc["splits_before_resummarize"]["ood"]["successes"] == 2
+    back = json.loads(path.read_text())
+    assert back["episodes"]["ood"][0]["end_reason"] == SOLVED_AT_START
+    assert not back["episodes"]["ood"][0]["success"] and back["episodes"]["ood"][1]["success"]
+    assert "| ood | 1/2 (50%)" in (tmp_path / "EVAL.md").read_text()
+    assert resummarize(path)["splits"] == doc["splits"]  # idempotent

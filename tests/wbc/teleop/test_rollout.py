@@ -99,3 +99,20 @@ def test_record_rate_must_divide_the_control_rate():
     for hz in (30.0, 100.0, 0.0):
         with pytest.raises(ValueError, match="RolloutConfig record_hz / control_hz"):
             RolloutConfig(record_hz=hz)
+
+
+class _AlreadyDone(_Watched):
+    def success(self, model, data, variant):
+        return True
+
+
+def test_a_scene_solved_before_the_operator_acts_is_no_demonstration():
+    base = make_scene("button_press")
+    v = base.sample(5, "id")
+    model, data = base.build(v)
+    expert = make_expert(base, v, seed=5)
+    cfg = RolloutConfig(max_seconds=0.5)
+    r = run_episode(
+        _AlreadyDone(base), v, model, data, ctl.DecoupledController(), expert, None, cfg
+    )
+    assert not r.success
