@@ -166,12 +166,14 @@ def train_config(cfg: AblateConfig, task: str, cell: str) -> train_skill.TrainSk
 
 
 def _run_facts(run: Path) -> tuple[str, int]:
-    """(training preset, steps) from a run folder's config.json."""
+    """(training preset, steps of the newest checkpoint) of a run folder: a resumed run's
+    config.json keeps its first `train.steps`, its checkpoint folders say how far it went."""
     path = run / "config.json"
     if not path.is_file():
         return "", 0
     d = json.loads(path.read_text())
-    return str(d.get("preset", "")), int(d.get("train", {}).get("steps", 0))
+    ckpts = [int(p.name) for p in (run / "checkpoints").glob("*") if p.name.isdigit()]
+    return str(d.get("preset", "")), max(ckpts, default=int(d.get("train", {}).get("steps", 0)))
 
 
 def _eval_json(run: Path, task: str) -> Path | None:
