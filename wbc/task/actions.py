@@ -13,7 +13,7 @@ from mujoco import mjx
 from envs import math as rot
 from envs import robot
 from wbc.command import Command
-from wbc.ik import dls_step, rotation_error
+from wbc.ik import dls_step
 from wbc.task.config import TaskConfig
 from wbc.task.kinematics import Kinematics, RobotSpec
 
@@ -39,10 +39,8 @@ def ik_delta(
     Jacobian of `data`, which needs its subtree CoMs and motion dofs; DLS `damping` lambda)."""
     target_pos = kin.frame_origin + kin.frame_rot @ command.ee_pos
     target_rot = kin.frame_rot @ rot.quat_to_mat(command.ee_quat)
-    # wbc.ik's orientation error is well conditioned at small angles, so the training jit and the
-    # exported deploy step agree on the same inputs (docs/notes/deploy.md).
     err = jnp.concatenate(
-        [target_pos - kin.ee_pos_world, rotation_error(kin.ee_rot_world, target_rot)]
+        [target_pos - kin.ee_pos_world, rot.rotation_error(kin.ee_rot_world, target_rot)]
     )
     jacp, jacr = mjx.jac(model, data, kin.ee_pos_world, idx.link06_body)
     dofs = idx.arm_dof
