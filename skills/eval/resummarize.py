@@ -20,6 +20,7 @@ import numpy as np
 
 from skills.eval.rollout import SOLVED_AT_START, ClosedLoopEpisode
 from skills.eval.stats import markdown_table, summarize
+from wbc.command import COMMAND_SIZE
 
 
 def episode_from_json(d: dict[str, Any]) -> ClosedLoopEpisode:
@@ -34,7 +35,7 @@ def episode_from_json(d: dict[str, Any]) -> ClosedLoopEpisode:
         first_success_s=d["first_success_s"],
         decisions=int(d["decisions"]),
         end_prob=np.zeros(0, np.float32),
-        actions=np.zeros((0, 11), np.float32),
+        actions=np.zeros((0, COMMAND_SIZE), np.float32),
     )
 
 

@@ -32,7 +32,7 @@ from envs.scenes.base import Scene, SceneVariant
 from runtime.skill import hold_steps
 from skills.act.policy import SkillObservation
 from skills.learned import action_to_command
-from wbc.command import CommandLimits
+from wbc.command import COMMAND_SIZE, CommandLimits
 from wbc.task.config import FALL_HEIGHT, FALL_UPRIGHT
 from wbc.teleop.rollout import LowLevelController, robot_state_index
 
@@ -44,10 +44,10 @@ END_SIGNAL, TIMEOUT, FALL, NON_FINITE, DIVERGED, SOLVED_AT_START = (
     "diverged",
     "solved_at_start",
 )
-# SOLVED_AT_START: the detector held once the robot had settled, before the skill acted (e.g. a
-# button plate within the resting gripper's reach): the skill is not tested there, and such an
-# episode counts neither as a success nor as a trial (`skills.eval.stats.summarize`).
-END_REASONS = (END_SIGNAL, TIMEOUT, FALL, NON_FINITE, DIVERGED, SOLVED_AT_START)
+# How a trial ends. SOLVED_AT_START is not among them: the detector held once the robot had
+# settled, before the skill acted (e.g. a button plate within the resting gripper's reach), so
+# the skill was not tested and the episode is no trial (`skills.eval.stats.summarize`).
+END_REASONS = (END_SIGNAL, TIMEOUT, FALL, NON_FINITE, DIVERGED)
 
 
 class ClosedLoopPolicy(Protocol):
@@ -97,7 +97,7 @@ class ClosedLoopEpisode:
     Attributes:
       seed, split: the scene variant.
       success: the scene's detector at the end (latching scenes: at any decision step).
-      end_reason: one of `END_REASONS`.
+      end_reason: one of `END_REASONS`, or `SOLVED_AT_START` (no trial).
       seconds: time from the policy's start to the end of the episode [s].
       first_success_s: first decision time at which the detector held (None: never).
       decisions: policy steps taken.
@@ -197,7 +197,7 @@ def run_closed_loop(
         return ClosedLoopEpisode(
             seed=int(variant.seed), split=str(variant.split), success=False, end_reason=SOLVED_AT_START,
             seconds=0.0, first_success_s=0.0, decisions=0, end_prob=np.zeros(0, np.float32),
-            actions=np.zeros((0, 11), np.float32),
+            actions=np.zeros((0, COMMAND_SIZE), np.float32),
         )  # fmt: skip
     end_probs, actions, frames = [], [], {}
     first_success, fired, reason = None, False, TIMEOUT
@@ -250,7 +250,7 @@ def run_closed_loop(
         first_success_s=first_success,
         decisions=len(end_probs),
         end_prob=np.asarray(end_probs, np.float32),
-        actions=np.stack(actions) if actions else np.zeros((0, 11), np.float32),
+        actions=np.stack(actions) if actions else np.zeros((0, COMMAND_SIZE), np.float32),
         frames={k: np.stack(v) for k, v in frames.items()},
     )
 

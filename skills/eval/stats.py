@@ -52,9 +52,7 @@ def summarize(episodes: Sequence[ClosedLoopEpisode]) -> dict[str, Any]:
         "success_rate": round(len(wins) / n, 4),
         "success_ci95": [round(lo, 4), round(hi, 4)],
         "completion_s_median": round(float(np.median(times)), 3) if times else None,
-        "end_reasons": {
-            r: sum(e.end_reason == r for e in episodes) for r in END_REASONS if r != SOLVED_AT_START
-        },
+        "end_reasons": {r: sum(e.end_reason == r for e in episodes) for r in END_REASONS},
         "false_early_stops": sum(e.false_early_stop for e in episodes),
         "false_early_stop_rate": round(sum(e.false_early_stop for e in episodes) / n, 4),
         "successes_signalled": len(delays),
@@ -81,7 +79,7 @@ def markdown_table(summaries: dict[str, dict[str, Any]], title: str) -> str:
             f"| {split} | {s['successes']}/{s['episodes']} ({s['success_rate']:.0%}) "
             f"| {s['success_ci95'][0]:.2f}–{s['success_ci95'][1]:.2f} "
             f"| {s['completion_s_median'] if s['completion_s_median'] is not None else '–'} "
-            f"| {' / '.join(str(r[k]) for k in END_REASONS if k != SOLVED_AT_START)} "
+            f"| {' / '.join(str(r[k]) for k in END_REASONS)} "
             f"| {s['false_early_stops']} | {within}/{s['successes']} "
             f"| {s.get('solved_at_start', 0)} |"
         )
