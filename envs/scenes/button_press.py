@@ -22,6 +22,18 @@ from envs.scenes.base import (
 
 TRAVEL = 0.015  # [m] plate travel
 PRESS_DEPTH = 0.008  # [m] pressed beyond this
+# [m] World x the robot's forward-most point (the finger tips) reaches during the settle phase,
+# standing at the origin with the arm tucked: the WBC's start transient carries the tips ~3 cm
+# beyond where they come to rest. The front of the gripper, not the EE site, touches first.
+REST_FRONT_X = 0.795
+# [m] Least gap from that point to the plate's face: a nearer plate can be pressed by the settling
+# robot itself, and an episode solved before the skill acts teaches and measures nothing
+# (skills.eval.rollout SOLVED_AT_START).
+REST_CLEARANCE = 0.015
+# Post front face x ranges [m] (the plate face lies 0.042 m nearer): I.D. 1.5-6 cm of clearance
+# (4.8-9.3 cm once settled), O.O.D. up to 11 cm: the skill must also reach further than shown.
+_POST_X_ID = (0.852, 0.897)
+_POST_X_OOD = (0.852, 0.947)
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -62,12 +74,12 @@ class ButtonPress(Scene):
             yz = (float(rng.uniform(-0.2, 0.2)), float(rng.uniform(0.74, 1.05)))
             plate = (*[float(c) for c in rng.uniform(0.1, 0.9, 3)], 1.0)
             post = (*[float(c) for c in rng.uniform(0.2, 0.8, 3)], 1.0)
-            x = float(rng.uniform(0.78, 0.9))
+            x = float(rng.uniform(*_POST_X_OOD))
         else:
             half = (0.06, 0.06)
             yz = (float(rng.uniform(-0.08, 0.08)), float(rng.uniform(0.8, 0.9)))
             plate, post = (0.1, 0.3, 0.8, 1.0), (0.6, 0.6, 0.62, 1.0)
-            x = float(rng.uniform(0.8, 0.86))
+            x = float(rng.uniform(*_POST_X_ID))
         symbol = "wheelchair" if not ood else str(rng.choice(["wheelchair", "push", "door"]))
         return ButtonVariant(
             split=split,

@@ -92,3 +92,16 @@ def test_scene_model_has_robot_and_home_key():
                 mujoco.mjtGeom.mjGEOM_CYLINDER,
                 mujoco.mjtGeom.mjGEOM_ELLIPSOID,
             )
+
+
+def test_button_plates_lie_beyond_the_resting_finger_tips():
+    """No sampled plate sits within REST_CLEARANCE of where the settling robot's tips reach."""
+    from envs.scenes.button_press import REST_CLEARANCE, REST_FRONT_X
+
+    scene = make_scene("button_press")
+    for split in ("id", "ood"):
+        gaps = [scene.sample(s, split).face_x - REST_FRONT_X for s in range(500)]
+        assert min(gaps) >= REST_CLEARANCE - 1e-9, (split, min(gaps))
+    ood = [scene.sample(s, "ood").face_x for s in range(500)]
+    ind = [scene.sample(s, "id").face_x for s in range(500)]
+    assert max(ood) > max(ind) + 0.03  # O.O.D. plates also lie further than any shown

@@ -131,3 +131,50 @@ def test_a_scene_solved_before_the_skill_acts_is_not_a_trial(button_demo):
     ep = _closed_loop(_AlreadyDone(scene), variant, policy)
     assert ep.end_reason == SOLVED_AT_START and not ep.success and ep.decisions == 0
     assert policy.qpos == []  # the policy never stepped
+
+
+def _front_x(model, data, skip_body: str) -> float:
+    """World x of the robot's forward-most point: the corners of every robot geom's box."""
+    corners = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).T.reshape(-1, 3)
+    best = -np.inf
+    for g in range(model.ngeom):
+        body = model.geom_bodyid[g]
+        if model.body_rootid[body] == 0 or model.body(body).name == skip_body:
+            continue  # the world's fixtures, and the plate (a child of the world)
+        centre, half = model.geom_aabb[g][:3], model.geom_aabb[g][3:]
+        points = data.geom_xpos[g] + (centre + corners * half) @ data.geom_xmat[g].reshape(3, 3).T
+        best = max(best, float(points[:, 0].max()))
+    return best
+
+
+@pytest.mark.parametrize("controller", ["decoupled", "wbc"])
+def test_the_settling_robot_stays_clear_of_the_nearest_button_plate(controller):
+    """REST_FRONT_X bounds the finger tips through the settle phase, under both controllers, and
+    the nearest plate of 200 seeds per split is not pressed before the skill acts."""
+    import mujoco
+
+    from envs.scenes.base import joint_qpos
+    from envs.scenes.button_press import REST_FRONT_X
+    from skills.eval.rollout import settle_command
+    from wbc.controller import DEFAULT_WBC_CHECKPOINT, WholeBodyPolicyController
+
+    scene = make_scene("button_press")
+    ctl = DecoupledController() if controller == "decoupled" else WholeBodyPolicyController(
+        DEFAULT_WBC_CHECKPOINT, arm_residual_gain=0.0)  # fmt: skip
+    cfg = ClosedLoopConfig()
+    for split in ("id", "ood"):
+        variant = min((scene.sample(s, split) for s in range(100000, 100200)), key=lambda v: v.post_x)
+        model, data = scene.build(variant)
+        scene.reset(model, data, variant)
+        ctl.reset(model, data)
+        hold = settle_command(scene, variant, model, data, ctl)
+        substeps = int(round(1.0 / (cfg.control_hz * model.opt.timestep)))
+        front, pressed = -np.inf, 0.0
+        for _ in range(int(round(cfg.settle_seconds * cfg.control_hz))):
+            data.ctrl[:] = ctl(data, hold)
+            mujoco.mj_step(model, data, nstep=substeps)
+            front = max(front, _front_x(model, data, "button"))
+            pressed = max(pressed, joint_qpos(model, data, "button_press"))
+        assert front <= REST_FRONT_X + 0.003, (controller, split, front)
+        assert front < variant.face_x and pressed < 1e-3, (controller, split, front, pressed)
+        assert not scene.success(model, data, variant)
