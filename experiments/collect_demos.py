@@ -139,7 +139,7 @@ def collect(cfg: CollectConfig) -> dict:
             seed = cfg.seed + i
             variant = scene.sample(seed, cfg.split)
             model, data = scene.build(variant)
-            expert = make_expert(scene, variant, expert_cfg, seed=seed)
+            expert = make_expert(scene, variant, expert_cfg, seed=seed, controller=controller)
             with CameraRenderer(model, cam_cfg) as renderer:
                 r = run_episode(
                     scene, variant, model, data, controller, expert, renderer, rollout_cfg

@@ -73,7 +73,7 @@ def success_rates(task: str, split: str, episodes: int, control: ControllerArgs)
     for seed in range(episodes):
         variant = scene.sample(seed, split)
         model, data = scene.build(variant)
-        expert = make_expert(scene, variant, expert_cfg, seed=seed)
+        expert = make_expert(scene, variant, expert_cfg, seed=seed, controller=controller)
         r = run_episode(scene, variant, model, data, controller, expert, None, RolloutConfig())
         ok += int(r.success)
         retries += r.retries

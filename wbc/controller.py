@@ -233,7 +233,9 @@ def make_controller(
     checkpoint: str | Path = DEFAULT_WBC_CHECKPOINT,
     arm_residual_gain: float | None = None,
 ) -> LowLevelController:
-    """The low-level controller named by `spec`: "decoupled", "wbc" (the policy in `checkpoint`,
+    """The low-level controller named by `spec`: "decoupled" (arm-only: IK arm, legs standing),
+    "body_pose" (`wbc.body_pose.BodyPoseController`: the decoupled teleop baseline, an operator-set
+    trunk height and pitch plus the IK arm), "wbc" (the policy in `checkpoint`,
     its arm residual scaled by `arm_residual_gain`, None: 1 as trained; see
     `WholeBodyPolicyController`) or "module:Class" (any class with the `LowLevelController`
     methods, built without arguments). A gain named for another controller is an error, not
@@ -246,13 +248,19 @@ def make_controller(
         )
     if spec == "decoupled":
         return DecoupledController()
+    if spec == "body_pose":
+        from wbc.body_pose import BodyPoseController  # it subclasses DecoupledController
+
+        return BodyPoseController()
     if spec == "wbc":
         if not Path(checkpoint).exists():
             raise FileNotFoundError(f"WBC checkpoint folder not found: {checkpoint}")
         gain = 1.0 if arm_residual_gain is None else arm_residual_gain
         return WholeBodyPolicyController(checkpoint, arm_residual_gain=gain)
     if ":" not in spec:
-        raise ValueError(f"controller must be 'decoupled', 'wbc' or 'module:Class', got {spec!r}")
+        raise ValueError(
+            f"controller must be 'decoupled', 'body_pose', 'wbc' or 'module:Class', got {spec!r}"
+        )
     import importlib
 
     mod, cls = spec.split(":", 1)

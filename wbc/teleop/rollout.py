@@ -91,6 +91,10 @@ class Rollout:
       seconds: simulated episode time (recorded part).
       retries: expert recoveries used (0 for non-scripted operators).
       diverged: physics went non-finite (the episode was cut there).
+      first_success_s: simulated time [s] from the operator's start to the first recorded step
+        at which the scene's detector held (a completion time; for a scene whose success does
+        not latch the episode may still end unsolved). None: it never held, or the episode was
+        solved before the operator acted or diverged.
     """
 
     qpos: np.ndarray
@@ -101,6 +105,7 @@ class Rollout:
     seconds: float
     retries: int = 0
     diverged: bool = False
+    first_success_s: float | None = None
 
     @property
     def length(self) -> int:
@@ -166,6 +171,7 @@ def run_episode(
     tail = int(round(cfg.tail_seconds * cfg.control_hz))
     diverged = False
     fired = False
+    first_success_s: float | None = None
     for step in range(n_steps):
         t = step / cfg.control_hz
         if step % cfg.record_every == 0:
@@ -186,6 +192,11 @@ def run_episode(
             break
         if scene.success_latches and step % cfg.record_every == 0:
             fired = fired or scene.success(model, data, variant)
+        if first_success_s is None and step % cfg.record_every == 0:
+            # Read-only (the detector reads positions), so the episode is the same with or
+            # without this clock.
+            if scene.success(model, data, variant):
+                first_success_s = (step + 1) / cfg.control_hz
         if operator.finished or (fired and cfg.stop_after_success):
             tail -= 1
             if tail < 0:
@@ -203,4 +214,5 @@ def run_episode(
         seconds=len(qpos) / cfg.record_hz,
         retries=int(getattr(operator, "retries", 0)),
         diverged=diverged,
+        first_success_s=None if diverged or solved_at_start else first_success_s,
     )
