@@ -40,26 +40,14 @@ from typing import Any, Literal
 if not __package__:  # `python experiments/train_skill.py`: the repo root, for `experiments.*`
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import jax
-import numpy as np
-
 from experiments.cli import parse_with_preset
-from skills.act.arrays import data_spec, episode_texts, make_train_arrays, split_episodes
 from skills.act.backbone import load_backbone
-from skills.act.checkpoint import (
-    CheckpointError,
-    check_params_match,
-    load_checkpoint,
-    load_meta,
-    make_meta,
-)
+from skills.act.checkpoint import CheckpointError
 from skills.act.config import ACTConfig
-from skills.act.features import build_feature_cache, cached_episodes
-from skills.act.model import init_act, make_act
-from skills.act.train import TrainConfig, fit
+from skills.act.train import TrainConfig
 from skills.act.train_e2e import E2EConfig, train_end_to_end
-from skills.data.dataset import episode_paths, load_dataset, recording_fps
-from skills.data.normalize import NormStats, dataset_norm_stats
+from skills.act.train_frozen import train_on_features
+from skills.data.dataset import episode_paths, load_dataset
 from skills.data.synthetic import write_synthetic_dataset
 from skills.encoders import EncoderConfig
 from skills.encoders.layers import check_attention_impl
@@ -319,6 +307,17 @@ def _resolve_resume(cfg: TrainSkillConfig) -> tuple[TrainSkillConfig, Path]:
     return saved, run_dir
 
 
+def _new_run_dir(runs_dir: Path, name: str) -> Path:
+    """`<runs_dir>/<timestamp>-<name>`, made; `~2`, `~3`, ... when two runs start in one second."""
+    run_dir = runs_dir / f"{time.strftime('%Y%m%d-%H%M%S')}-{name}"
+    suffix = 1
+    while run_dir.exists():
+        suffix += 1
+        run_dir = run_dir.with_name(f"{run_dir.name.rsplit('~', 1)[0]}~{suffix}")
+    run_dir.mkdir(parents=True)
+    return run_dir
+
+
 def main(cfg: TrainSkillConfig) -> dict[str, Any]:
     """Run training; returns a summary (run folder, final metrics)."""
     if cfg.resume is not None:
@@ -326,12 +325,7 @@ def main(cfg: TrainSkillConfig) -> dict[str, Any]:
     else:
         if cfg.data is None and not cfg.synthetic:
             raise ValueError("give --data DIR (or --synthetic, or --resume RUN)")
-        run_dir = Path(cfg.runs_dir) / f"{time.strftime('%Y%m%d-%H%M%S')}-{cfg.name}"
-        suffix = 1
-        while run_dir.exists():
-            suffix += 1
-            run_dir = run_dir.with_name(f"{run_dir.name.rsplit('~', 1)[0]}~{suffix}")
-        run_dir.mkdir(parents=True)
+        run_dir = _new_run_dir(Path(cfg.runs_dir), cfg.name)
     log = (lambda *a: None) if cfg.quiet else (lambda *a: print(*a, file=sys.stderr))
 
     # ---- data -------------------------------------------------------------------------------
@@ -348,11 +342,7 @@ def main(cfg: TrainSkillConfig) -> dict[str, Any]:
     if cfg.resume is None:
         (run_dir / "config.json").write_text(json.dumps(cfg.to_json(), indent=1))
     dataset = load_dataset(data_dir, skip_corrupt=cfg.skip_corrupt, images=False)
-    episodes = list(dataset.episodes)
     act_cfg = cfg.act_config
-
-    # ---- frozen backbone and its feature cache -----------------------------------------------
-    t0 = time.time()
     backbone = load_backbone(
         cfg.encoder_config, weights=cfg.backbone_weights, seed=cfg.backbone_seed
     )
@@ -370,105 +360,19 @@ def main(cfg: TrainSkillConfig) -> dict[str, Any]:
             log=log,
         )
         skipped = [(str(p), why) for p, why in dataset.skipped] + bad
-        return _summary(run_dir, cfg, n_params, skipped, rows)
-    from rich.progress import Progress
-
-    with Progress(disable=cfg.quiet, transient=True) as progress:
-        task = progress.add_task("backbone features", total=None)
-        cache, built = build_feature_cache(
-            dataset.paths,
-            encoder=backbone.encoder,
-            enc_params=backbone.params,
-            encoder_cfg=backbone.encoder_json(),
-            fingerprint=backbone.fingerprint,
-            cameras=act_cfg.cameras,
-            cache_root=cfg.cache_dir,
-            progress=lambda done, total: progress.update(task, completed=done, total=total),
-            skip_corrupt=cfg.skip_corrupt,
-        )
-    # Corrupt episodes are left out (each named): at reading, or where their images failed.
-    skipped = [(str(p), why) for p, why in dataset.skipped]
-    skipped += [(str(data_dir / name), why) for name, why in cache.skipped]
-    for path, why in skipped:
-        log(f"skipped corrupt episode {path}: {why}")
-    episodes = cached_episodes(dataset, cache)
-    log(
-        f"feature cache {'built' if built else 'reused'} in {time.time() - t0:.1f} s: "
-        f"{cache.path} {cache.features.shape}"
-    )
-
-    # ---- spec, stats, texts ------------------------------------------------------------------
-    spec = data_spec(
-        episodes,
-        feature_dim=backbone.encoder.feature_dim,
-        grid=tuple(backbone.encoder.grid),
-        text_dim=backbone.text_encoder.embed_dim if act_cfg.cross_attention else 0,
-    )
-    train_eps, val_eps = split_episodes(episodes, cfg.train.val_fraction)
-    if set(train_eps) == set(val_eps):
-        log("warning: validation reuses the training episodes (too few episodes to hold out)")
-    if cfg.resume is not None:  # the checkpoint's stats: the policy was trained on them
-        meta_saved, _ = load_meta(run_dir)
-        norm_stats = {k: NormStats.from_json(v) for k, v in meta_saved["norm_stats"].items()}
     else:
-        norm_stats = dataset_norm_stats(
-            [episodes[i] for i in train_eps], proprio=spec.proprio, min_std=cfg.train.min_std
+        rows, n_params, skipped = train_on_features(
+            dataset=dataset,
+            backbone=backbone,
+            act_cfg=act_cfg,
+            cfg=cfg.train,
+            run_dir=run_dir,
+            cache_dir=cfg.cache_dir,
+            resume=cfg.resume is not None,
+            skip_corrupt=cfg.skip_corrupt,
+            quiet=cfg.quiet,
+            log=log,
         )
-    text_emb = None
-    if act_cfg.cross_attention:
-        texts = episode_texts(episodes, act_cfg.n_texts)
-        text_emb = np.stack([backbone.text_embeddings(t) for t in texts])  # (E, n_texts, D)
-    arrays = make_train_arrays(episodes, cache.features, norm_stats, text_emb, proprio=spec.proprio)
-
-    # ---- model, resume -----------------------------------------------------------------------
-    model = make_act(act_cfg, spec)
-    params = init_act(model, jax.random.key(cfg.train.seed))
-    meta = make_meta(
-        act_cfg,
-        spec,
-        backbone.encoder_json(),
-        backbone.info(),
-        norm_stats,
-        fps=recording_fps(episodes),
-    )
-    opt_state, start = None, 0
-    if cfg.resume is not None:
-        from skills.act.train import make_optimizer
-
-        target = {
-            "params": params,
-            "opt_state": make_optimizer(cfg.train).init(params),
-            "step": 0,
-        }
-        ckpt = load_checkpoint(run_dir, target=target)
-        if (ckpt.act, ckpt.spec) != (act_cfg, spec) or ckpt.backbone != backbone.info():
-            raise CheckpointError(
-                f"{run_dir}: checkpoint was trained with act={ckpt.act}, spec={ckpt.spec}, "
-                f"backbone={ckpt.backbone}; this run has act={act_cfg}, spec={spec}, "
-                f"backbone={backbone.info()}"
-            )
-        check_params_match(ckpt.params, params, f"{run_dir} step {ckpt.step}")
-        params, opt_state, start = ckpt.params, ckpt.opt_state, ckpt.step
-        log(f"resuming {run_dir} from step {start}")
-    n_params = sum(x.size for x in jax.tree.leaves(params))
-    log(f"policy: {n_params / 1e6:.2f} M params, {spec}, ready after {time.time() - t0:.1f} s")
-    log(f"run folder: {run_dir}")
-
-    _, rows = fit(
-        model=model,
-        act_cfg=act_cfg,
-        cfg=cfg.train,
-        arrays=arrays,
-        lengths=[e.length for e in episodes],
-        train_eps=train_eps,
-        val_eps=val_eps,
-        params=params,
-        run_dir=run_dir,
-        meta=meta,
-        opt_state=opt_state,
-        start_step=start,
-        quiet=cfg.quiet,
-    )
     return _summary(run_dir, cfg, n_params, skipped, rows)
 
 
