@@ -119,7 +119,8 @@ class SafetySpec:
         layer's `overspeed` x dq_max damps [rad/s].
       tau_max: the PD torque a target may ask for at the measured state [N m].
       max_target_step: largest change of a joint target per control tick [rad] (LeRobot's
-        `max_relative_target`).
+        `max_relative_target`): one number for every joint, or one per policy joint (a gait
+        moves the leg targets far more per tick than an arm should move).
       max_tilt: trunk z axis to world z angle beyond which the robot damps [rad].
       min_base_height: trunk height (the state estimator's) under the policy below which the
         robot damps, as a fall [m]; None: the artifact asks for no height rule.
@@ -129,7 +130,7 @@ class SafetySpec:
     q_max: tuple[float, ...]
     dq_max: tuple[float, ...]
     tau_max: tuple[float, ...]
-    max_target_step: float
+    max_target_step: float | tuple[float, ...]
     max_tilt: float
     min_base_height: float | None
 
@@ -343,10 +344,18 @@ def check_safety(s: SafetySpec, r: RobotSpec, file: str = MANIFEST_FILE) -> None
                 )
     # A step over the widest joint range would clamp nothing.
     widest = max(hi - lo for lo, hi in zip(s.q_min, s.q_max, strict=True))
-    if not 0 < s.max_target_step <= widest:
-        raise ArtifactError(
-            file, "safety.max_target_step", f"{s.max_target_step} rad outside (0, {widest:.3f}]"
-        )
+    steps = s.max_target_step
+    if isinstance(steps, tuple):
+        if len(steps) != n:
+            raise ArtifactError(
+                file, "safety.max_target_step", f"needs 1 or {n} entries (one per policy joint)"
+            )
+        named = [(f"safety.max_target_step[{i}]", v) for i, v in enumerate(steps)]
+    else:
+        named = [("safety.max_target_step", steps)]
+    for field, v in named:
+        if not 0 < v <= widest:
+            raise ArtifactError(file, field, f"{v} rad outside (0, {widest:.3f}]")
     if not 0 < s.max_tilt <= math.pi / 2:  # beyond 90 degrees the trunk is upside down
         raise ArtifactError(file, "safety.max_tilt", f"{s.max_tilt} rad outside (0, pi/2]")
     h = s.min_base_height

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from collections.abc import Sequence
 from typing import Protocol
 
 import numpy as np
@@ -99,15 +100,18 @@ def robot_spec(
 
 
 def safety_spec(
-    max_target_step: float, max_tilt: float, min_base_height: float | None
+    max_target_step: float | Sequence[float], max_tilt: float, min_base_height: float | None
 ) -> SafetySpec:
     """The manifest's safety section: the joint limits of `envs.robot` (the robot's own: MJCF
-    ranges, rated speeds, efforts) and the exporter's thresholds."""
+    ranges, rated speeds, efforts) and the exporter's thresholds (`max_target_step`: one for
+    every joint, or one per joint of `POLICY_JOINTS`)."""
     lim = joint_limits()
     floats = lambda a: tuple(float(x) for x in a)  # noqa: E731
     return SafetySpec(
         q_min=floats(lim.q_min), q_max=floats(lim.q_max), dq_max=floats(lim.dq_max),
-        tau_max=floats(lim.tau_max), max_target_step=float(max_target_step),
+        tau_max=floats(lim.tau_max),
+        max_target_step=float(max_target_step) if np.ndim(max_target_step) == 0
+        else floats(max_target_step),
         max_tilt=float(max_tilt),
         min_base_height=None if min_base_height is None else float(min_base_height),
     )  # fmt: skip

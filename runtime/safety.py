@@ -57,7 +57,8 @@ class SafetyConfig:
     damping_kd: tuple[float, ...]
     control_dt: float = 0.02
     stand_up_seconds: float = 2.0
-    max_target_step: float = 0.1  # rad per tick (5 rad/s at 50 Hz)
+    # rad per tick (5 rad/s at 50 Hz): one for every joint, or one per joint (runtime order)
+    max_target_step: float | tuple[float, ...] = 0.1
     max_state_age: float = 0.03  # s: 1.5 periods at 50 Hz, 15 missed packets at 500 Hz
     max_command_age: float = 0.25  # s without a fresh high-level command -> zero twist / hold
     max_tilt: float = 1.0  # rad between trunk z and world z
@@ -79,7 +80,12 @@ class SafetyConfig:
         ):
             if len(getattr(self, f)) != n:
                 raise ValueError(f"SafetyConfig.{f} needs {n} entries, got {len(getattr(self, f))}")
-        if self.max_target_step <= 0 or self.stand_up_seconds <= 0 or self.max_state_age <= 0:
+        steps = np.asarray(self.max_target_step, float)
+        if steps.ndim > 1 or (steps.ndim == 1 and len(steps) != n):
+            raise ValueError(
+                f"SafetyConfig.max_target_step needs 1 or {n} entries, got {steps.shape}"
+            )
+        if np.any(~(steps > 0)) or self.stand_up_seconds <= 0 or self.max_state_age <= 0:
             raise ValueError("SafetyConfig: max_target_step, stand_up_seconds, max_state_age > 0")
 
     @classmethod
@@ -115,7 +121,9 @@ class SafetyConfig:
         limits = {
             "q_min": per_joint(s.q_min), "q_max": per_joint(s.q_max),
             "dq_max": per_joint(s.dq_max), "tau_max": per_joint(s.tau_max),
-            "max_target_step": s.max_target_step, "max_tilt": s.max_tilt,
+            "max_target_step": per_joint(s.max_target_step)
+            if isinstance(s.max_target_step, tuple) else s.max_target_step,
+            "max_tilt": s.max_tilt,
             "min_base_height": s.min_base_height,
         }  # fmt: skip
         for name, value in overrides.items():
@@ -138,6 +146,8 @@ def _loosens(name: str, value, limit) -> bool:
         return limit is not None and (value is None or value < limit)
     lower_bound = name == "q_min"  # a lower bound loosens downwards, every other limit upwards
     v, lim = np.asarray(value, float), np.asarray(limit, float)
+    if name == "max_target_step" and (v.ndim == 0 or lim.ndim == 0):  # one step for every joint
+        v, lim = np.broadcast_arrays(v, lim)
     return bool(v.shape != lim.shape or np.any(v < lim if lower_bound else v > lim))
 
 
@@ -258,7 +268,8 @@ def clamp_target(
     """Step limit, then the PD torque window at the measured state, then the joint range."""
     q = np.asarray(q, dtype=float)
     if np.all(np.isfinite(last_q)):
-        q = np.clip(q, last_q - cfg.max_target_step, last_q + cfg.max_target_step)
+        step = np.asarray(cfg.max_target_step, float)
+        q = np.clip(q, last_q - step, last_q + step)
     tau_max = np.asarray(cfg.tau_max)
     rest = kd * (dq - rs.joint_vel) + tau  # torque the PD law adds besides kp (q* - q)
     stiff = kp > 1e-9

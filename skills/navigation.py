@@ -10,7 +10,10 @@ then `target`); the skill drives the base twist of `wbc.command.Command` through
 - intermediate waypoints are passed within `pass_tol`; at the final one it stops within `pos_tol`
   and turns in place to the waypoint's heading (the pose the robot acts from) within `yaw_tol`
   (with hysteresis: the turn is abandoned only if the base drifts beyond 2 `pos_tol`);
-- the twist is clipped to `CommandLimits` (linear part scaled so its direction is kept);
+- the twist is clipped to `CommandLimits` (linear part scaled so its direction is kept), and
+  raised to `min_speed` / `min_yaw_rate` while outside the tolerances: the shipped WBC stands
+  still under small twists (docs/notes/deploy.md), so a PD that tapers off near the goal would
+  stop short and stall;
 - it fails with "stalled" when the progress measure (distance + `yaw_weight` x heading error) has
   not dropped by `stall_min_progress` within `stall_window_s`, and times out after `timeout_s`.
 
@@ -51,6 +54,11 @@ class NavigationConfig:
       pass_tol: radius [m] within which an intermediate waypoint counts as passed.
       limits: the WBC's command ranges; the twist is clipped to them.
       max_speed: extra cap [m/s] on the linear speed (<= the limits).
+      min_speed: least linear speed [m/s] commanded while the goal is farther than `pos_tol`
+        (0: none). The shipped WBC does not walk under ~0.35 m/s commanded (0.3: 0.0 m/s,
+        0.4: 0.19 m/s, 0.6: 0.67 m/s walked; docs/notes/deploy.md).
+      min_yaw_rate: least yaw rate [rad/s] commanded while the heading error exceeds `yaw_tol`
+        (0: none).
       stall_window_s: time [s] without progress after which the skill reports a stall.
       stall_min_progress: progress [m-equivalent] that resets the stall timer.
       yaw_weight: metres per radian of heading error in the progress measure.
@@ -66,6 +74,8 @@ class NavigationConfig:
     pass_tol: float = 0.35
     limits: CommandLimits = dataclasses.field(default_factory=CommandLimits)
     max_speed: float = 0.8
+    min_speed: float = 0.45
+    min_yaw_rate: float = 0.6
     stall_window_s: float = 2.0
     stall_min_progress: float = 0.05
     yaw_weight: float = 0.25
@@ -83,12 +93,18 @@ class NavigationConfig:
         for f in ("pos_tol", "yaw_tol", "pass_tol", "max_speed", "stall_window_s", "timeout_s"):
             if getattr(self, f) <= 0.0:
                 raise ValueError(f"NavigationConfig.{f} must be > 0, got {getattr(self, f)}")
+        if self.min_speed > self.max_speed:
+            raise ValueError(
+                f"NavigationConfig.min_speed ({self.min_speed}) must be <= max_speed "
+                f"({self.max_speed})"
+            )
         if self.pass_tol < self.pos_tol:
             raise ValueError(
                 f"NavigationConfig.pass_tol ({self.pass_tol}) must be >= pos_tol ({self.pos_tol})"
             )
 
 
+_MIN_SPEED_COS = math.cos(math.pi / 4)  # min_speed applies with the goal within 45 deg ahead
 _STOW_EE_POS = np.array([0.45, 0.0, 0.25], np.float32)
 _STOW_EE_QUAT = np.array([1.0, 0.0, 0.0, 0.0], np.float32)
 
@@ -135,6 +151,11 @@ def pd_twist(
     lim = cfg.limits
     scale = 1.0
     speed = math.hypot(vx, vy)
+    # The WBC stands still under small twists: raise the speed while the goal is out of
+    # tolerance, but only facing it (or holding the final pose), not sideways during a turn.
+    facing = align or math.cos(eyaw) >= _MIN_SPEED_COS
+    if 0.0 < speed < cfg.min_speed and facing and math.hypot(ex, ey) > cfg.pos_tol:
+        scale = cfg.min_speed / speed
     if speed > cfg.max_speed:
         scale = cfg.max_speed / speed
     for v, (lo, hi) in ((vx, lim.vx), (vy, lim.vy)):
@@ -145,6 +166,8 @@ def pd_twist(
     vx, vy = vx * scale, vy * scale
     if lim.vy == (0.0, 0.0):
         vy = 0.0
+    if abs(eyaw) > cfg.yaw_tol and 0.0 < abs(wz) < cfg.min_yaw_rate:
+        wz = math.copysign(cfg.min_yaw_rate, wz)
     wz = min(max(wz, lim.yaw_rate[0]), lim.yaw_rate[1])
     return np.array([vx, vy, wz], np.float32), (ex, ey, eyaw)
 

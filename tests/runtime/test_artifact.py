@@ -336,6 +336,12 @@ def test_garbage_blob(copy):
         (lambda m: m["safety"]["q_min"].__setitem__(0, 0.8), "safety.q_min[0]"),  # above q_max
         (lambda m: m["safety"].update(max_target_step=0.0), "safety.max_target_step"),
         (lambda m: m["safety"].update(max_target_step=float("inf")), "safety.max_target_step"),
+        (lambda m: m["safety"].update(max_target_step=[0.04] * 17), "safety.max_target_step"),
+        (
+            lambda m: m["safety"].update(max_target_step=[0.2] * 17 + [0.0]),
+            "safety.max_target_step[17]",
+        ),
+        (lambda m: m["safety"].update(max_target_step="fast"), "safety.max_target_step"),
         (lambda m: m["safety"].update(max_tilt=2.0), "safety.max_tilt"),
         (lambda m: m["safety"].update(min_base_height=-0.1), "safety.min_base_height"),
         (lambda m: m["safety"].update(min_base_height="low"), "safety.min_base_height"),

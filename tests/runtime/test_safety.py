@@ -273,6 +273,29 @@ def test_manifest_limits_replace_the_defaults(tight, robot_spec):
     np.testing.assert_allclose(tight.stand_kp, robot_spec.kp)  # gains still from the robot
 
 
+def test_per_joint_target_steps_clip_the_legs_and_the_arm_apart(robot_spec):
+    """A manifest may give each joint its own step (the gait's legs move far more per tick than
+    the arm may): a jump is clipped per joint, in the runtime's order; a single-number override
+    tightens every joint, and one above any joint's step is refused."""
+    legs = len(robot_io.B1_JOINTS)
+    steps = tuple([0.2] * legs + [0.04] * (N - legs))  # POLICY_JOINTS: legs, then the arm
+    spec = robot_io.safety_spec(steps, 1.0, 0.2)
+    assert spec.max_target_step == steps
+    cfg = SafetyConfig.from_manifest(_manifest(robot_spec, spec), "art/manifest.json")
+    st, t = in_policy(cfg)
+    start = st.last_q.copy()
+    _, cmd = command(cfg, st, rs(t), t, policy_out(cfg, np.clip(start + 1.0, -3, 3)))
+    moved = np.abs(cmd.q - start)
+    np.testing.assert_allclose(moved[:legs], 0.2, atol=1e-9)
+    np.testing.assert_allclose(moved[legs:], 0.04, atol=1e-9)
+    tighter = SafetyConfig.from_manifest(_manifest(robot_spec, spec), max_target_step=0.03)
+    assert tighter.max_target_step == 0.03
+    with pytest.raises(ValueError, match="max_target_step=0.1 loosens"):
+        SafetyConfig.from_manifest(_manifest(robot_spec, spec), max_target_step=0.1)
+    with pytest.raises(ValueError, match="max_target_step needs 1 or"):
+        dataclasses.replace(cfg, max_target_step=(0.1, 0.1))
+
+
 def test_target_jump_clipped_at_the_manifest_step(tight):
     st, t = in_policy(tight)
     start = st.last_q.copy()

@@ -101,9 +101,31 @@ def test_pd_twist_points_at_goal_and_clips():
     assert tw[0] == pytest.approx(0.0) and abs(tw[2]) == pytest.approx(cfg.limits.yaw_rate[1])
 
 
+def test_pd_twist_keeps_the_command_above_the_wbc_deadband_until_in_tolerance():
+    """Near the goal the PD tapers off; the twist is held at min_speed / min_yaw_rate (the
+    shipped WBC stands still under small twists) while outside the tolerances, and not at all
+    within them or sideways while the robot still turns toward the goal."""
+    cfg = NavigationConfig()
+    start = Pose2D(0, 0, 0)
+    tw, _ = pd_twist(cfg, start, Pose2D(0.2, 0.0), align=False, prev_error=None, dt=0.02)
+    assert 1.2 * 0.2 < cfg.min_speed and tw[0] == pytest.approx(cfg.min_speed)
+    tw, _ = pd_twist(cfg, start, Pose2D(0.05, 0.0), align=False, prev_error=None, dt=0.02)
+    assert tw[0] == pytest.approx(cfg.kp_lin * 0.05)  # within pos_tol: the plain PD
+    tw, _ = pd_twist(cfg, start, Pose2D(0.0, 0.0, 0.2), align=True, prev_error=None, dt=0.02)
+    assert tw[2] == pytest.approx(cfg.min_yaw_rate)  # 2.0 * 0.2 < 0.6
+    tw, _ = pd_twist(cfg, start, Pose2D(0.0, 0.0, 0.05), align=True, prev_error=None, dt=0.02)
+    assert tw[2] == pytest.approx(cfg.kp_yaw * 0.05)  # within yaw_tol
+    tw, _ = pd_twist(cfg, start, Pose2D(-2.0, 0.1), align=False, prev_error=None, dt=0.02)
+    assert math.hypot(tw[0], tw[1]) == pytest.approx(cfg.kp_lin * 0.1)  # turning: no boost
+    off = NavigationConfig(min_speed=0.0, min_yaw_rate=0.0)
+    tw, _ = pd_twist(off, start, Pose2D(0.2, 0.0), align=False, prev_error=None, dt=0.02)
+    assert tw[0] == pytest.approx(off.kp_lin * 0.2)
+
+
 @pytest.mark.parametrize(
     "kw, message",
     [
+        ({"min_speed": 0.9}, "min_speed"),
         ({"pos_tol": 0.0}, "pos_tol must be > 0"),
         ({"pass_tol": 0.05}, "pass_tol"),
         ({"kp_lin": -1.0}, "kp_lin"),

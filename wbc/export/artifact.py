@@ -19,6 +19,7 @@ import dataclasses
 import json
 import subprocess
 from pathlib import Path
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -28,7 +29,7 @@ from jax import export
 from envs import robot
 from runtime import ArtifactFields, Manifest, write_artifact
 from runtime.artifact import config_hash
-from runtime.robot_io import robot_spec, safety_spec
+from runtime.robot_io import POLICY_JOINTS, robot_spec, safety_spec
 from wbc.controller import WholeBodyPolicyController
 from wbc.export.recording import record
 from wbc.export.step import ExportedStep, Gains, flat_params, input_shapes
@@ -48,11 +49,15 @@ class ExportConfig:
       platforms: `jax.export` lowering platforms.
       golden_steps: recorded sim steps stored as golden pairs (re-run by every load).
       seed: seed of the recorded command schedule.
-      max_target_step: the manifest's largest joint target change per tick [rad]. The runtime's
-        default (0.1 rad, 5 rad/s at 50 Hz) lets the shipped policy's arm oscillate above the
-        Z1's rated speed, which the overspeed rule rightly stops; at 0.04 rad per tick (2 rad/s,
-        under the rated 3.14 rad/s) the arm holds its targets (docs/notes/deploy.md). MJX
-        training has neither limit.
+      max_target_step: the manifest's largest arm joint target change per tick [rad]. The
+        runtime's default (0.1 rad, 5 rad/s at 50 Hz) lets the shipped policy's arm oscillate
+        above the Z1's rated speed, which the overspeed rule rightly stops; at 0.04 rad per tick
+        (2 rad/s, under the rated 3.14 rad/s) the arm holds its targets (docs/notes/deploy.md).
+        MJX training has neither limit.
+      max_leg_target_step: the same for the leg joints [rad]. The trained gait moves its leg
+        targets by up to ~0.8 rad in one 50 Hz tick (the PD filters it), so the arm's 0.04
+        throttles the walk (0.6 m/s commanded: 0.13 m/s walked, docs/notes/deploy.md), while
+        0.2 keeps most of it.
       max_tilt: the manifest's tilt stop [rad], under training's fall termination (60 degrees,
         `wbc.task.config.FALL_UPRIGHT`): the policy never acted beyond it.
       min_base_height: the manifest's fall height [m], training's termination height
@@ -64,6 +69,7 @@ class ExportConfig:
     golden_steps: int = 32
     seed: int = 0
     max_target_step: float = 0.04
+    max_leg_target_step: float = 0.2
     max_tilt: float = 1.0
     min_base_height: float = FALL_HEIGHT
 
@@ -73,18 +79,24 @@ class ExportConfig:
         if self.golden_steps < 1:
             raise ValueError(f"ExportConfig.golden_steps={self.golden_steps} must be >= 1")
         # The manifest's own checks (`runtime.manifest.check_safety`) run again at write.
-        if not 0 < self.max_target_step <= 1.0:
-            raise ValueError(f"ExportConfig.max_target_step={self.max_target_step} not in (0, 1]")
+        for name in ("max_target_step", "max_leg_target_step"):
+            if not 0 < getattr(self, name) <= 1.0:
+                raise ValueError(f"ExportConfig.{name}={getattr(self, name)} not in (0, 1]")
         if not 0 < self.max_tilt <= np.pi / 2:
             raise ValueError(f"ExportConfig.max_tilt={self.max_tilt} not in (0, pi/2]")
         if not 0 <= self.min_base_height < 2.0:
             raise ValueError(f"ExportConfig.min_base_height={self.min_base_height} not in [0, 2)")
 
     @property
-    def safety(self) -> dict[str, float]:
-        """The thresholds of the manifest's safety section (`runtime.robot_io.safety_spec`)."""
+    def safety(self) -> dict[str, Any]:
+        """The thresholds of the manifest's safety section (`runtime.robot_io.safety_spec`); the
+        target steps per joint of `runtime.robot_io.POLICY_JOINTS` (the runtime's order)."""
+        steps = tuple(
+            self.max_leg_target_step if j in robot.LEG_JOINTS else self.max_target_step
+            for j in POLICY_JOINTS
+        )
         return {
-            "max_target_step": self.max_target_step,
+            "max_target_step": steps,
             "max_tilt": self.max_tilt,
             "min_base_height": self.min_base_height,
         }
