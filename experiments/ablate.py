@@ -25,7 +25,6 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported (headless
 
 import dataclasses  # noqa: E402
 import json  # noqa: E402
-import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -37,7 +36,7 @@ if not __package__:  # `python experiments/ablate.py`: the repo root, for `exper
 import tyro  # noqa: E402
 
 from experiments import eval_skill, train_skill  # noqa: E402
-from experiments.cli import REPO_ROOT, ControllerArgs, Flat, parse  # noqa: E402
+from experiments.cli import REPO_ROOT, ControllerArgs, Flat, parse, short_commit  # noqa: E402
 from skills.eval.results import SkillResult, load_results, results_from_eval, write_results  # noqa: E402
 
 # train_skill config fields each cell sets (on top of the preset's).
@@ -214,14 +213,6 @@ def run_cell(cfg: AblateConfig, task: str, cell: str, log) -> list[SkillResult]:
     return results_from_eval(eval_path, cell, preset=preset, train_steps=steps)
 
 
-def _commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO_ROOT,
-                              capture_output=True, text=True, check=True).stdout.strip()  # fmt: skip
-    except (OSError, subprocess.CalledProcessError):
-        return ""
-
-
 def main(cfg: AblateConfig, log=None) -> Path:
     """Run the table's cells; returns the results file."""
     log = log or (lambda *a: print(*a, file=sys.stderr))
@@ -235,7 +226,7 @@ def main(cfg: AblateConfig, log=None) -> Path:
         _, old = load_results(path)
         done = {(r.cell, r.task, r.split) for r in fresh}
         kept = [r for r in old if (r.cell, r.task, r.split) not in done]
-    write_results(path, cfg.table, kept + fresh, preset=cfg.preset, commit=_commit(),
+    write_results(path, cfg.table, kept + fresh, preset=cfg.preset, commit=short_commit(),
                   date=time.strftime("%Y-%m-%d"), episodes_per_split=cfg.episodes)  # fmt: skip
     log(f"wrote {path} ({len(kept) + len(fresh)} records)")
     return path

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import subprocess
 import typing
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -33,6 +34,17 @@ from tyro.constructors import ConstructorRegistry, PrimitiveConstructorSpec, Pri
 T = TypeVar("T")
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
+
+
+def short_commit() -> str:
+    """The repo's HEAD, short, for results files ("" outside a git checkout)."""
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO_ROOT,
+                              capture_output=True, text=True, check=True).stdout.strip()  # fmt: skip
+    except (OSError, subprocess.CalledProcessError):
+        return ""
+
+
 # The shipped whole-body policy (a `train_wbc.py` run folder layout).
 DEFAULT_WBC_CHECKPOINT = REPO_ROOT / "checkpoints" / "wbc"
 

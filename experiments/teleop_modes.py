@@ -22,7 +22,6 @@ when given; `notebooks/teleop_modes.ipynb` reads `docs/results/teleop_modes.json
 from __future__ import annotations
 
 import dataclasses
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -32,7 +31,13 @@ if not __package__:  # `python experiments/teleop_modes.py`: the repo root, for 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from envs.scenes import make_scene
-from experiments.cli import DEFAULT_WBC_CHECKPOINT, REPO_ROOT, ControllerArgs, parse_with_preset
+from experiments.cli import (
+    DEFAULT_WBC_CHECKPOINT,
+    REPO_ROOT,
+    ControllerArgs,
+    parse_with_preset,
+    short_commit,
+)
 from skills.eval.teleop_modes import MODES, TARGETS, ModeEpisode, write_modes_results
 from wbc.teleop.experts.body_pose import BodyPoseOperator, target_height
 from wbc.teleop.experts.config import expert_config_for
@@ -124,14 +129,6 @@ def run_mode_episode(mode: str, controller, task: str, split: str, seed: int,
     )  # fmt: skip
 
 
-def _commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO_ROOT,
-                              capture_output=True, text=True, check=True).stdout.strip()  # fmt: skip
-    except (OSError, subprocess.CalledProcessError):
-        return ""
-
-
 def main(cfg: TeleopModesConfig, log=None) -> list[ModeEpisode]:
     """Run every (mode, task, split) cell; returns the episodes (also written as JSON)."""
     log = log or (lambda *a: print(*a, file=sys.stderr, flush=True))
@@ -147,7 +144,7 @@ def main(cfg: TeleopModesConfig, log=None) -> list[ModeEpisode]:
                     episodes.append(e)
                     log(f"{mode} {task} {split} seed {seed}: success={e.success} "
                         f"t={e.completion_s} ({time.perf_counter() - t0:.0f} s)")  # fmt: skip
-    meta = dict(preset=cfg.preset, commit=_commit(), date=time.strftime("%Y-%m-%d"),
+    meta = dict(preset=cfg.preset, commit=short_commit(), date=time.strftime("%Y-%m-%d"),
                 episodes_per_cell=cfg.episodes, splits=list(cfg.splits),
                 max_seconds=cfg.max_seconds, wall_s=round(time.perf_counter() - t0, 1),
                 command="python experiments/teleop_modes.py --preset " + cfg.preset)  # fmt: skip

@@ -131,6 +131,12 @@ def write_results(
     path.parent.mkdir(parents=True, exist_ok=True)
     doc = {"version": RESULTS_VERSION, "table": table, **meta,
            "results": [dataclasses.asdict(r) for r in results]}  # fmt: skip
+    return write_json_atomic(path, doc)
+
+
+def write_json_atomic(path: Path, doc: dict[str, Any]) -> Path:
+    """`doc` as indented JSON at `path`, through a temporary file: a crash never leaves a
+    half-written file."""
     tmp = path.with_suffix(path.suffix + ".tmp")
     tmp.write_text(json.dumps(doc, indent=1) + "\n")
     tmp.replace(path)

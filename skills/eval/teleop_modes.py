@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from skills.eval.results import ResultsFormatError, SkillResult, ordering
+from skills.eval.results import ResultsFormatError, SkillResult, ordering, write_json_atomic
 from skills.eval.stats import wilson_interval
 from wbc.report import save_figure
 
@@ -131,10 +131,7 @@ def write_modes_results(path: Path | str, episodes: Sequence[ModeEpisode], **met
     doc = {"version": MODES_VERSION, "table": "teleop_modes", **meta,
            "summaries": summaries(episodes),
            "episodes": [dataclasses.asdict(e) for e in episodes]}  # fmt: skip
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(doc, indent=1) + "\n")
-    tmp.replace(path)
-    return path
+    return write_json_atomic(path, doc)
 
 
 def load_modes_results(path: Path | str) -> tuple[dict[str, Any], list[ModeEpisode]]:
