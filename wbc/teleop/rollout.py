@@ -170,7 +170,7 @@ def run_episode(
     n_steps = int(round(max_s * cfg.control_hz))
     tail = int(round(cfg.tail_seconds * cfg.control_hz))
     diverged = False
-    fired = False
+    fired = False  # a latching scene's detector has held
     first_success_s: float | None = None
     for step in range(n_steps):
         t = step / cfg.control_hz
@@ -190,13 +190,12 @@ def run_episode(
         if not np.all(np.isfinite(data.qpos)):
             diverged = True
             break
-        if scene.success_latches and step % cfg.record_every == 0:
-            fired = fired or scene.success(model, data, variant)
+        # The detector at recorded steps until it first holds (read-only: it reads positions).
+        # A latching scene has fired from then on.
         if first_success_s is None and step % cfg.record_every == 0:
-            # Read-only (the detector reads positions), so the episode is the same with or
-            # without this clock.
             if scene.success(model, data, variant):
                 first_success_s = (step + 1) / cfg.control_hz
+        fired = scene.success_latches and first_success_s is not None
         if operator.finished or (fired and cfg.stop_after_success):
             tail -= 1
             if tail < 0:
