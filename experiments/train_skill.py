@@ -347,7 +347,7 @@ def main(cfg: TrainSkillConfig) -> dict[str, Any]:
         cfg.encoder_config, weights=cfg.backbone_weights, seed=cfg.backbone_seed
     )
     if cfg.train_backbone:  # raw frames through a backbone trained with the policy: no cache
-        rows, n_params, bad = train_end_to_end(
+        rows, n_params, skipped = train_end_to_end(
             dataset=dataset,
             backbone=backbone,
             act_cfg=act_cfg,
@@ -359,7 +359,6 @@ def main(cfg: TrainSkillConfig) -> dict[str, Any]:
             skip_corrupt=cfg.skip_corrupt,
             log=log,
         )
-        skipped = [(str(p), why) for p, why in dataset.skipped] + bad
     else:
         rows, n_params, skipped = train_on_features(
             dataset=dataset,

@@ -239,7 +239,8 @@ def train_end_to_end(
       log: progress lines.
 
     Returns:
-      (logged rows, parameter count of backbone + policy, (file, reason) of episodes left out).
+      (logged rows, parameter count of backbone + policy, (file, reason) of episodes left out:
+      unreadable at loading, as `dataset.skipped`, or where their frames failed).
     """
     if act_cfg.cross_attention:
         raise ValueError(
@@ -319,4 +320,4 @@ def train_end_to_end(
         start_step=start,
         log=log,
     )
-    return rows, int(n_params), skipped
+    return rows, int(n_params), [(str(p), why) for p, why in dataset.skipped] + skipped

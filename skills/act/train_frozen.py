@@ -62,7 +62,8 @@ def train_on_features(
       log: progress lines.
 
     Returns:
-      (logged rows, policy parameter count, (file, reason) of episodes left out).
+      (logged rows, policy parameter count, (file, reason) of episodes left out: unreadable at
+      loading, as `dataset.skipped`, or where their images failed for the cache).
     """
     t0 = time.time()
     cache = _feature_cache(dataset, backbone, act_cfg, cache_dir, skip_corrupt, quiet, log)
