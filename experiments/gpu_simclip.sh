@@ -32,7 +32,7 @@ if [ -n "$run" ]; then
   done
 fi
 eval_rc=skipped
-if [ "$train_rc" = 0 ]; then
+if [ "$train_rc" = 0 ] && [ "${EVAL_S:-220}" != 0 ]; then  # EVAL_S=0: eval later (on CPU)
   timeout "${EVAL_S:-220}" python3 experiments/eval_simclip.py --preset "$PRESET" \
     --checkpoint "$WORK/clip-sim" --heldout-dir "${run}corpus/heldout" 2>&1 | tee "$WORK/eval.log"
   eval_rc=${PIPESTATUS[0]}
