@@ -116,6 +116,31 @@ def _specs(avals: Mapping) -> tuple[TensorSpec, ...]:
     )
 
 
+def full_precision(fn):
+    """Run `fn` with every float32 matmul and convolution at full precision (exporters wrap
+    themselves in it, so the golden pairs they record come from the same function they export).
+
+    Why: at JAX's default precision a float32 dot on an NVIDIA GPU runs as TF32 (10 mantissa
+    bits): an artifact whose golden pairs were recorded on the CPU missed them on an H100 by
+    3e-4 (WBC joint targets) and 5e-4 (skill actions), 30x the 1e-5 parity bar, and the loader
+    refused it. The precision is an attribute of each dot in the StableHLO, so it travels with
+    the blob and every platform computes the same function.
+    """
+
+    @functools.wraps(fn)
+    def wrapped(*args, **kwargs):
+        with jax.default_matmul_precision("highest"):
+            return fn(*args, **kwargs)
+
+    return wrapped
+
+
+@full_precision
+def export_function(fn, platforms: tuple[str, ...], *arg_specs) -> export.Exported:
+    """`jax.export` of `jax.jit(fn)` for `platforms` at full matmul precision (`full_precision`)."""
+    return export.export(jax.jit(fn), platforms=platforms)(*arg_specs)
+
+
 def write_artifact(
     directory: str | Path,
     exported: Mapping[str, export.Exported],

@@ -36,7 +36,13 @@ import numpy as np
 from flax import traverse_util
 from jax import export
 
-from runtime.artifact import ArtifactFields, config_hash, write_artifact
+from runtime.artifact import (
+    ArtifactFields,
+    config_hash,
+    export_function,
+    full_precision,
+    write_artifact,
+)
 from runtime.manifest import CameraSpec, Manifest
 from runtime.policy import camera_input
 from runtime.skill import (
@@ -148,9 +154,7 @@ def _specs(arrays: Mapping[str, np.ndarray], batch=None) -> dict[str, jax.ShapeD
 def export_fn(fn, weights, example_inputs, platforms=PLATFORMS) -> export.Exported:
     """`jax.export` of `fn(params, inputs)` with a symbolic batch dimension "B"."""
     (b,) = export.symbolic_shape("B")
-    return export.export(jax.jit(fn), platforms=platforms)(
-        _specs(weights), _specs(example_inputs, b)
-    )
+    return export_function(fn, platforms, _specs(weights), _specs(example_inputs, b))
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -233,6 +237,7 @@ def skill_info(policy: SkillPolicy) -> dict[str, Any]:
     }
 
 
+@full_precision
 def export_skill(
     policy: SkillPolicy,
     out_dir: str | Path,

@@ -179,3 +179,14 @@ def test_golden_pairs_are_the_training_time_policy(exported):
         want_a, want_e = policy({"images": _obs(ep, t), "qpos": ep.qpos[t]}, list(ep.task_texts))
         np.testing.assert_array_equal(gold["out/actions"][row], want_a)
         np.testing.assert_array_equal(gold["out/end_prob"][row], want_e)
+
+
+def test_every_matmul_is_pinned_to_full_precision(exported):
+    # Without it an NVIDIA GPU runs float32 dots as TF32 and misses the golden pairs (5e-4 on
+    # an H100 for a CLIP B/16 skill), and the artifact does not load there.
+    _, _, art, _ = exported
+    for name, fn in art.functions.items():
+        ops = [ln for ln in fn.exported.mlir_module().splitlines()
+               if "stablehlo.dot_general" in ln or "stablehlo.convolution" in ln]  # fmt: skip
+        assert ops, name
+        assert [op.strip()[:160] for op in ops if "HIGHEST" not in op] == [], name

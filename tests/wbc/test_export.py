@@ -104,6 +104,21 @@ def test_shipped_artifact_loads_and_rechecks_golden(controller):
     assert json.loads((SHIPPED / "manifest.json").read_text())["build"]["git_commit"]
 
 
+def default_precision_ops(exp) -> list[str]:
+    """The matmuls / convolutions of a blob not pinned to HIGHEST (TF32 on an NVIDIA GPU)."""
+    ops = [ln.strip() for ln in exp.mlir_module().splitlines()
+           if "stablehlo.dot_general" in ln or "stablehlo.convolution" in ln]  # fmt: skip
+    assert ops, "no matmul found: the check would pass vacuously"
+    return [op[:160] for op in ops if "HIGHEST" not in op]
+
+
+def test_shipped_artifact_pins_matmuls_to_full_precision():
+    # A GPU at default precision computes float32 dots in TF32 and misses the CPU-recorded golden
+    # pairs (3e-4 on an H100), so the loader refuses the artifact there.
+    art = runtime.load(SHIPPED, platform="cpu")
+    assert default_precision_ops(art.functions["step"].exported) == []
+
+
 def test_shipped_artifact_stands_the_robot_through_the_runtime(controller):
     """ControlLoop + safety + sim driver (full collisions): stand up, then hold an EE target
     for a few seconds without falling, within a few cm."""

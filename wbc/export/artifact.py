@@ -28,7 +28,7 @@ from jax import export
 
 from envs import robot
 from runtime import ArtifactFields, Manifest, write_artifact
-from runtime.artifact import config_hash
+from runtime.artifact import config_hash, export_function, full_precision
 from runtime.robot_io import POLICY_JOINTS, robot_spec, safety_spec
 from wbc.controller import WholeBodyPolicyController
 from wbc.export.recording import record
@@ -127,8 +127,8 @@ def exported_functions(
         k: jax.ShapeDtypeStruct((batch, *s), jnp.float32) for k, s in input_shapes(es.cfg).items()
     }
     return {
-        "step": export.export(jax.jit(es.step_fn()), platforms=platforms)(specs(params), inputs),
-        "init": export.export(jax.jit(es.init_fn()), platforms=platforms)({}, {}),
+        "step": export_function(es.step_fn(), platforms, specs(params), inputs),
+        "init": export_function(es.init_fn(), platforms, {}, {}),
     }
 
 
@@ -141,6 +141,7 @@ def action_scale(task: TaskConfig) -> tuple[float, ...]:
     return tuple(float(x) for x in robot.LEG_ACTION_SCALE + tuple(arm))
 
 
+@full_precision
 def export_wbc(
     run_dir: str | Path, out_dir: str | Path, cfg: ExportConfig | None = None
 ) -> Manifest:
