@@ -19,10 +19,20 @@ from envs.scenes.base import (
     sample_appearance,
     set_joint_qpos,
 )
+from envs.scenes.button_press import REST_CLEARANCE, REST_FRONT_X
 
 OPEN_ANGLE = 0.3  # [rad]
 DOOR_HEIGHT = 1.6
 THICK = 0.02  # panel half thickness
+HANDLE_OFFSET = 0.05  # [m] pull bar centre in front of the panel plane
+HANDLE_HALF = 0.012  # [m] pull bar half section
+# Closed-panel plane x ranges [m]. The settling robot's finger tips reach REST_FRONT_X (the
+# button's constant: same robot, same settle) and touch the pull bar at I.D. heights, so a nearer
+# door is pushed before the skill acts (0.38 rad at 0.725, 0.065 at 0.81; open is 0.3): the bar's
+# face keeps REST_CLEARANCE from the tips. O.O.D. doors also stand further than any shown.
+_NEAREST_DOOR_X = REST_FRONT_X + REST_CLEARANCE + HANDLE_OFFSET + HANDLE_HALF
+_DOOR_X_ID = (_NEAREST_DOOR_X, _NEAREST_DOOR_X + 0.04)
+_DOOR_X_OOD = (_NEAREST_DOOR_X, _NEAREST_DOOR_X + 0.09)
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -41,6 +51,11 @@ class DoorVariant(SceneVariant):
     handle_rgba: tuple[float, float, float, float]
     stiffness: float
     damping: float
+
+    @property
+    def handle_face_x(self) -> float:
+        """x of the pull bar's face, the door's part nearest the robot."""
+        return self.door_x - HANDLE_OFFSET - HANDLE_HALF
 
     @property
     def free_edge_y(self) -> float:
@@ -71,7 +86,7 @@ class DoorOpen(Scene):
             objects=(),
             target="door",
             task_text="open the door",
-            door_x=float(rng.uniform(0.72, 0.85) if ood else rng.uniform(0.76, 0.8)),
+            door_x=float(rng.uniform(*(_DOOR_X_OOD if ood else _DOOR_X_ID))),
             hinge_side=side,
             hinge_y=hinge_y,
             width=width,
@@ -118,7 +133,8 @@ class DoorOpen(Scene):
         panel.mass = 8.0
         hy = -s * (v.width - v.handle_inset)
         # A vertical pull bar on two standoffs, facing the robot.
-        add_box(door, "door_handle", (0.012, 0.012, 0.08), (-0.05, hy, v.handle_z), v.handle_rgba)
+        add_box(door, "door_handle", (HANDLE_HALF, 0.012, 0.08), (-HANDLE_OFFSET, hy, v.handle_z),
+                v.handle_rgba)  # fmt: skip
         for k, dz in enumerate((-0.06, 0.06)):
             add_box(door, f"door_handle_post{k}", (0.02, 0.008, 0.008), (-0.025, hy, v.handle_z + dz),
                     v.handle_rgba)  # fmt: skip
@@ -138,7 +154,7 @@ class DoorOpen(Scene):
             {"name": "door", "kind": "hinged_door", "hinge": "left" if v.hinge_side > 0 else "right",
              "position": [round(v.door_x, 3), round((v.hinge_y + v.free_edge_y) / 2, 3), 0.0]},
             {"name": "door_handle", "kind": "handle",
-             "position": [round(v.door_x - 0.05, 3), round(v.handle_y, 3), round(v.handle_z, 3)]},
+             "position": [round(v.door_x - HANDLE_OFFSET, 3), round(v.handle_y, 3), round(v.handle_z, 3)]},
         ]  # fmt: skip
 
     def relations(self, v: DoorVariant):

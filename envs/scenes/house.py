@@ -37,7 +37,7 @@ from envs import robot
 from envs.scenes import house_layout as layout
 from envs.scenes.base import Scene, SceneVariant, add_box, body_pos, held, sample_appearance
 from envs.scenes.button_press import ButtonPress, ButtonVariant
-from envs.scenes.door_open import DOOR_HEIGHT, DoorOpen, DoorVariant
+from envs.scenes.door_open import DOOR_HEIGHT, HANDLE_OFFSET, DoorOpen, DoorVariant
 from envs.scenes.ground_grasp import GroundGrasp
 from envs.scenes.placement import rename_objects, translate
 from envs.scenes.shelf_rearrange import LEVEL_NAMES, ShelfRearrange, ShelfVariant
@@ -236,7 +236,7 @@ class House(Scene):
             "shelf": objs(v.shelf) + [(f"{n} shelf", shelf_xy) for n in _levels(v.shelf)],
             "table": objs(v.table) + [("table", v.table.table_xy)],
             "toys": objs(v.toys),
-            "door": [("door", (v.door.door_x - 0.05, v.door.handle_y))],
+            "door": [("door", (v.door.door_x - HANDLE_OFFSET, v.door.handle_y))],
             "button": [("door button", (v.button.post_x, v.button.button_yz[0]))],
         }
 

@@ -323,7 +323,8 @@ def _touching(model, data):
 
 def test_the_robot_stands_at_every_waypoint_as_in_its_scene(house):
     """Standing at a waypoint, the robot touches only what its station's own scene has it touch
-    at the start (the door scene starts with a finger on the handle), and nothing elsewhere."""
+    at the start (nothing: every scene keeps its fixtures clear of the settling robot), and
+    nothing elsewhere."""
     h, v, model, data = house
     sources = {"trash": "trash_pickup", "bin": "trash_pickup", "second_bin": "trash_pickup",
                "shelf": "shelf_rearrange", "table": "tabletop_grasp", "toys": "ground_grasp",
@@ -332,7 +333,7 @@ def test_the_robot_stands_at_every_waypoint_as_in_its_scene(house):
     for station, name in sources.items():
         scene = make_scene(name)
         expected[station] = _touching(*scene.build(scene.sample(0)))
-    assert expected["door"] == {"door_handle"}
+    assert expected["door"] == set() == expected["button"]
     for s in v.stances:
         h.reset(model, data, v)
         _teleport(model, data, s.x, s.y, s.yaw)

@@ -105,3 +105,16 @@ def test_button_plates_lie_beyond_the_resting_finger_tips():
     ood = [scene.sample(s, "ood").face_x for s in range(500)]
     ind = [scene.sample(s, "id").face_x for s in range(500)]
     assert max(ood) > max(ind) + 0.03  # O.O.D. plates also lie further than any shown
+
+
+def test_door_panels_lie_beyond_the_resting_finger_tips():
+    """A nearer panel is pushed open by the settling robot before the skill acts."""
+    from envs.scenes.button_press import REST_CLEARANCE, REST_FRONT_X
+
+    scene = make_scene("door_open")
+    faces = {
+        split: [scene.sample(s, split).handle_face_x for s in range(500)] for split in ("id", "ood")
+    }
+    for split, xs in faces.items():
+        assert min(xs) - REST_FRONT_X >= REST_CLEARANCE - 1e-9, (split, min(xs))
+    assert max(faces["ood"]) > max(faces["id"]) + 0.03  # O.O.D. doors also stand further

@@ -163,7 +163,9 @@ def test_the_settling_robot_stays_clear_of_the_nearest_button_plate(controller):
         DEFAULT_WBC_CHECKPOINT, arm_residual_gain=0.0)  # fmt: skip
     cfg = ClosedLoopConfig()
     for split in ("id", "ood"):
-        variant = min((scene.sample(s, split) for s in range(100000, 100200)), key=lambda v: v.post_x)
+        variant = min(
+            (scene.sample(s, split) for s in range(100000, 100200)), key=lambda v: v.post_x
+        )
         model, data = scene.build(variant)
         scene.reset(model, data, variant)
         ctl.reset(model, data)
@@ -178,3 +180,39 @@ def test_the_settling_robot_stays_clear_of_the_nearest_button_plate(controller):
         assert front <= REST_FRONT_X + 0.003, (controller, split, front)
         assert front < variant.face_x and pressed < 1e-3, (controller, split, front, pressed)
         assert not scene.success(model, data, variant)
+
+
+def test_the_settling_robot_leaves_the_nearest_door_closed():
+    """The door's sampler keeps the panel REST_CLEARANCE beyond the settling tips: the nearest
+    door of 200 seeds per split stays shut through the WBC's settle phase."""
+    import mujoco
+
+    from envs.scenes.base import joint_qpos
+    from envs.scenes.button_press import REST_FRONT_X
+    from skills.eval.rollout import settle_command
+    from wbc.controller import DEFAULT_WBC_CHECKPOINT, WholeBodyPolicyController
+
+    scene = make_scene("door_open")
+    ctl = WholeBodyPolicyController(DEFAULT_WBC_CHECKPOINT, arm_residual_gain=0.0)
+    cfg = ClosedLoopConfig()
+    for split in ("id", "ood"):
+        variant = min(
+            (scene.sample(s, split) for s in range(100000, 100200)), key=lambda v: v.door_x
+        )
+        model, data = scene.build(variant)
+        scene.reset(model, data, variant)
+        ctl.reset(model, data)
+        hold = settle_command(scene, variant, model, data, ctl)
+        substeps = int(round(1.0 / (cfg.control_hz * model.opt.timestep)))
+        front, opened = -np.inf, 0.0
+        for _ in range(int(round(cfg.settle_seconds * cfg.control_hz))):
+            data.ctrl[:] = ctl(data, hold)
+            mujoco.mj_step(model, data, nstep=substeps)
+            front = max(front, _front_x(model, data, "door"))
+            opened = max(opened, abs(joint_qpos(model, data, "door_hinge")))
+        assert front <= REST_FRONT_X + 0.003 < variant.handle_face_x, (
+            split,
+            front,
+            variant.handle_face_x,
+        )
+        assert opened < 1e-3, (split, opened)

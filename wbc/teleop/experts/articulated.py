@@ -7,6 +7,7 @@ import numpy as np
 from envs.math import axis_angle_to_mat
 from envs.scenes.base import joint_qpos
 from envs.scenes.button_press import TRAVEL
+from envs.scenes.door_open import HANDLE_OFFSET
 from wbc.teleop.experts.config import Phase
 from wbc.teleop.experts.poses import FORWARD
 from wbc.teleop.experts.script import ScriptedExpert
@@ -36,13 +37,26 @@ class ButtonExpert(ScriptedExpert):
 
 
 class DoorExpert(ScriptedExpert):
-    """Grasp the pull bar, push it along the door's arc, let go, back off."""
+    """Hand in front of the pull bar while the base steps in, grasp it, push it along the door's
+    arc, let go, back off."""
+
+    # [m] How far ahead of the trunk the expert has the bar before it grasps: from there the arm
+    # still has the reach for the 0.3 rad arc. The scene keeps the bar clear of the settling
+    # robot (further than this), so the base steps in first, as an operator would (a whole-body
+    # controller under base hold otherwise pushes at the edge of its reach and stalls).
+    handle_reach = 0.73
+
+    def base_goal(self, xy: np.ndarray, yaw: float) -> tuple[np.ndarray, float]:
+        if not self.cfg.base_hold.enabled:
+            return xy, yaw
+        step = max(self.variant.door_x - HANDLE_OFFSET - self.handle_reach - float(xy[0]), 0.0)
+        return np.asarray(xy) + np.array([step, 0.0]), yaw  # the panel faces -x (the robot)
 
     def script(self):
         v = self.variant
         s = v.hinge_side
         r = v.width - v.handle_inset  # handle's distance from the hinge axis
-        bar_offset = 0.05  # the bar stands off the panel towards the robot
+        bar_offset = HANDLE_OFFSET  # the bar stands off the panel towards the robot
 
         def handle(angle: float) -> np.ndarray:
             # Door frame rotates about +z*s at (door_x, hinge_y); handle at (-bar, -s*r) in it.
@@ -65,7 +79,8 @@ class DoorExpert(ScriptedExpert):
 
         pre = handle(0.0) + np.array([-0.08, 0, 0])
         return [
-            Phase("front", lambda m, d: (pre, FORWARD), gripper=0.0, tol=0.02, timeout=4.0),
+            Phase("front", lambda m, d: (pre, FORWARD), gripper=0.0, tol=0.02, timeout=4.0,
+                  base_tol=0.04 if self.cfg.base_hold.enabled else None),
             Phase("reach", lambda m, d: (handle(0.0) + self.offset * [0, 1, 1], FORWARD), tol=0.012, timeout=2.0),
             Phase("grip", None, gripper=1.0, tol=None, timeout=0.5, min_time=0.5),
             Phase("push", push, tol=None, timeout=4.0, min_time=2.5,
