@@ -2,11 +2,16 @@
 
     python experiments/export.py wbc RUN --out DIR [--arm-residual-gain G] [--platforms cpu cuda]
     python experiments/export.py skill RUN --out DIR [--episode FILE] [--golden-frames N]
+    python experiments/export.py shipped --out artifacts [--skill pick=tabletop_grasp ...]
 
 `wbc`: the whole-body controller of a `train_wbc` run folder (or `checkpoints/wbc`): its whole
 deploy step (`wbc.export`), loadable with `runtime.load(DIR)`. `skill`: a CLIP-ACT skill run
 (`skills.export`: the chunk function with its frozen image backbone, the text tower and the
 tokenizer's vocabulary; `experiments/export_skill.py`), reloaded and re-checked after writing.
+`shipped`: the folder `experiments/deploy.py --artifacts` reads, from what `checkpoints/` ships:
+the WBC artifact copied to `wbc/artifact/`, and each deploy skill exported from its shipped
+training folder to `skills/<skill>/` (a skill whose folder is not shipped is listed as skipped,
+and deploy then stops at it).
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ if not __package__:  # `python experiments/export.py`: the repo root, for `exper
 
 import tyro
 
-from experiments.cli import Flat, parse
+from experiments.cli import DEFAULT_WBC_CHECKPOINT, REPO_ROOT, Flat, parse
 from wbc.export import ExportConfig, export_wbc
 
 
@@ -64,15 +69,94 @@ def export_skill_main(argv: list[str]) -> int:
     return 0
 
 
+# The scene whose shipped skill each house skill runs by default: the house's trash lies on the
+# floor (the ground grasp's pick), and its bins take it as the trash scene's place does.
+DEPLOY_SKILLS = {"pick": "ground_grasp", "place": "trash_pickup", "open_door": "door_open",
+                 "press_button": "button_press"}  # fmt: skip
+
+
+@dataclasses.dataclass(frozen=True)
+class ShippedArgs:
+    """Command line of `export.py shipped`.
+
+    Attributes:
+      out: the deploy folder to write (`deploy.py --artifacts OUT`).
+      shipped: the folder of shipped skills, one `<scene>/` per trained skill.
+      wbc: the WBC artifact copied to `OUT/wbc/artifact/`.
+      skill: `skill=scene` pairs replacing the defaults (`DEPLOY_SKILLS`), e.g. `pick=tabletop_grasp`.
+    """
+
+    out: Path
+    shipped: Path = REPO_ROOT / "checkpoints" / "skills"
+    wbc: Path = DEFAULT_WBC_CHECKPOINT / "artifact"
+    skill: tuple[str, ...] = ()
+
+
+def deploy_skills(pairs: tuple[str, ...]) -> dict[str, str]:
+    """`DEPLOY_SKILLS` with `skill=scene` overrides; a scene that trains another skill is refused."""
+    from skills.data.texts import SCENE_SKILLS
+
+    chosen = dict(DEPLOY_SKILLS)
+    for pair in pairs:
+        skill, sep, scene = pair.partition("=")
+        if not sep or skill not in DEPLOY_SKILLS:
+            raise ValueError(
+                f"--skill {pair!r}: expected SKILL=SCENE with SKILL one of {sorted(DEPLOY_SKILLS)}"
+            )
+        if SCENE_SKILLS.get(scene) != skill:
+            trains = sorted(s for s, k in SCENE_SKILLS.items() if k == skill)
+            raise ValueError(
+                f"--skill {pair!r}: scene {scene!r} does not train {skill!r} (scenes that do: {trains})"
+            )
+        chosen[skill] = scene
+    return chosen
+
+
+def export_shipped_main(argv: list[str]) -> int:
+    import shutil
+
+    from experiments import export_skill
+
+    try:
+        args = parse(ShippedArgs, argv, description=__doc__)
+        chosen = deploy_skills(args.skill)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    if not (args.wbc / "manifest.json").is_file():
+        print(f"error: {args.wbc / 'manifest.json'} missing: not a WBC artifact", file=sys.stderr)
+        return 2
+    shutil.copytree(args.wbc, args.out / "wbc" / "artifact", dirs_exist_ok=True)
+    report: dict[str, object] = {
+        "out": str(args.out),
+        "wbc": str(args.wbc),
+        "skills": {},
+        "skipped": {},
+    }
+    for skill, scene in chosen.items():
+        folder = args.shipped / scene
+        if not (folder / "config.json").is_file():
+            report["skipped"][skill] = f"no shipped skill at {folder}"
+            continue
+        dest = args.out / "skills" / skill
+        export_skill.main(export_skill.ExportSkillArgs(run=folder, out=dest, name=skill))
+        report["skills"][skill] = {"from": str(folder), "artifact": str(dest)}
+    print(json.dumps(report))
+    return 0
+
+
 COMMANDS: dict[str, Callable[[list[str]], int]] = {
     "wbc": export_wbc_main,
     "skill": export_skill_main,
+    "shipped": export_shipped_main,
 }
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    usage = f"usage: export.py {{{','.join(COMMANDS)}}} RUN --out DIR ... (KIND --help: its flags)"
+    usage = (
+        f"usage: export.py {{{','.join(COMMANDS)}}} [RUN] --out DIR ... (KIND --help: its flags)"
+    )
     if argv[:1] in (["-h"], ["--help"]):
         print(usage + "\n" + (__doc__ or ""))
         return 0

@@ -2,7 +2,8 @@
 
     PYTHONPATH=$PWD python experiments/export_skill.py RUN --out DIR [--episode FILE]
 
-RUN is a `train_skill.py` run folder. The golden pairs are frames of a recorded episode (default:
+RUN is a `train_skill.py` run folder or a shipped skill (`experiments/ship_skill.py`). The golden
+pairs are frames of a recorded episode (default: the shipped folder's `golden_frames.npz`, else
 the first episode of the run's dataset), whose camera resolution the artifact declares; deploy
 must feed images of that size. The artifact is loaded back (`runtime.load`, golden pairs
 re-checked) before the command reports success.
@@ -25,7 +26,14 @@ from experiments.cli import parse
 from skills.act.policy import load_policy
 from skills.data.dataset import episode_paths
 from skills.data.episodes import read_episode
-from skills.export import PLATFORMS, episode_frames, export_skill
+from skills.export import (
+    GOLDEN_FRAMES_FILE,
+    PLATFORMS,
+    Frames,
+    episode_frames,
+    export_skill,
+    load_frames,
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -64,15 +72,26 @@ def default_episode(run: Path) -> Path:
     return episode_paths(data)[0]
 
 
+def spread_frames(length: int, n: int) -> np.ndarray:
+    """n frame indices evenly spaced from the first to the last (fewer when length < n)."""
+    return np.unique(np.linspace(0, length - 1, n).round().astype(int))
+
+
 def main(args: ExportSkillArgs) -> dict:
     """Export, reload and report the manifest's essentials (one JSON line on stdout)."""
     import runtime
 
     policy = load_policy(args.run, step=args.step)
-    episode = args.episode or default_episode(args.run)
-    length = read_episode(episode, images=False).length
-    idx = np.unique(np.linspace(0, length - 1, args.golden_frames).round().astype(int))
-    frames = episode_frames(episode, policy.cfg.cameras, idx.tolist())
+    shipped = Path(args.run) / GOLDEN_FRAMES_FILE
+    if args.episode is None and shipped.is_file():
+        recorded = load_frames(shipped)
+        idx = spread_frames(len(recorded.qpos), args.golden_frames)
+        frames = Frames(images={c: recorded.images[c][idx] for c in policy.cfg.cameras},
+                        qpos=recorded.qpos[idx], texts=recorded.texts)  # fmt: skip
+    else:
+        episode = args.episode or default_episode(args.run)
+        idx = spread_frames(read_episode(episode, images=False).length, args.golden_frames)
+        frames = episode_frames(episode, policy.cfg.cameras, idx.tolist())
     m = export_skill(
         policy,
         args.out,

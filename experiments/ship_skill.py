@@ -7,7 +7,8 @@ Writes the newest (or `--step`) checkpoint with the policy params only (no optim
 meta with the backbone file recorded relative to the repository (the shipped sim CLIP), the run's
 `config.json`, `metrics.jsonl` and `loss.png`, `demos.json` (task, image size, frame rate and the
 (split, seed) of every training demonstration, which `eval_skill.py` reads to keep its seeds
-disjoint), `command.txt`, and, with `--eval`, that evaluation's `eval.json`, `EVAL.md` and
+disjoint), `golden_frames.npz` (4 frames of the first demonstration: `export.py skill` takes its
+golden inputs from it, so the shipped skill exports without the dataset), `command.txt`, and, with `--eval`, that evaluation's `eval.json`, `EVAL.md` and
 contact sheets. `eval_skill.py`, `export.py skill` and `load_policy` take the folder as a run.
 """
 
@@ -25,6 +26,8 @@ if not __package__:  # `python experiments/ship_skill.py`: the repo root, for `e
 import tyro
 
 from experiments.cli import REPO_ROOT, parse
+
+GOLDEN_FRAMES = 4  # frames of the first demonstration kept for a fresh checkout's export
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,7 +62,10 @@ def repo_relative(path: str | None) -> str | None:
 
 def ship(cfg: ShipConfig) -> dict:
     from experiments.eval_skill import demo_facts
+    from experiments.export_skill import default_episode, spread_frames
     from skills.act.checkpoint import CheckpointWriter, load_checkpoint, load_meta
+    from skills.data.episodes import read_episode
+    from skills.export import GOLDEN_FRAMES_FILE, episode_frames, save_frames
 
     run, out = Path(cfg.run), Path(cfg.out)
     meta, step = load_meta(run, cfg.step)
@@ -87,6 +93,12 @@ def ship(cfg: ShipConfig) -> dict:
         "seeds": sorted([s, int(x)] for s, x in facts.seeds),
     }
     (tmp / "demos.json").write_text(json.dumps(demos, indent=1))
+    # A few frames of the first demonstration: the export's golden inputs on a fresh checkout.
+    first = default_episode(run)
+    idx = spread_frames(read_episode(first, images=False).length, GOLDEN_FRAMES)
+    save_frames(
+        tmp / GOLDEN_FRAMES_FILE, episode_frames(first, meta["act"]["cameras"], idx.tolist())
+    )
     if cfg.command:
         command = cfg.command
     else:

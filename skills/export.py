@@ -300,3 +300,24 @@ def episode_frames(path: str | Path, cameras: Sequence[str], frames: Sequence[in
         qpos=np.asarray(ep.qpos, np.float32)[idx],
         texts=tuple(ep.task_texts),
     )
+
+
+GOLDEN_FRAMES_FILE = "golden_frames.npz"
+
+
+def save_frames(path: str | Path, frames: Frames) -> None:
+    """`Frames` as one compressed npz (a shipped skill's golden inputs: a few recorded frames,
+    so its export needs no dataset on a fresh checkout)."""
+    arrays = {f"image/{c}": np.asarray(v, np.uint8) for c, v in frames.images.items()}
+    np.savez_compressed(path, qpos=np.asarray(frames.qpos, np.float32),
+                        texts=np.asarray(frames.texts, dtype=str), **arrays)  # fmt: skip
+
+
+def load_frames(path: str | Path) -> Frames:
+    """The `Frames` of `save_frames`; a file without qpos, texts or images is named in the error."""
+    with np.load(path, allow_pickle=False) as z:
+        missing = [k for k in ("qpos", "texts") if k not in z.files]
+        images = {k.split("/", 1)[1]: z[k] for k in z.files if k.startswith("image/")}
+        if missing or not images:
+            raise ValueError(f"{path}: not a golden-frames file (missing {missing or ['image/*']})")
+        return Frames(images=images, qpos=z["qpos"], texts=tuple(str(t) for t in z["texts"]))

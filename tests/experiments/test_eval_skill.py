@@ -116,3 +116,35 @@ def test_recorded_backbone_files_resolve_in_the_repository(tmp_path, monkeypatch
     monkeypatch.chdir(tmp_path)  # anywhere but the repository
     assert resolve_weights(rel) == str(REPO_ROOT / rel) and resolve_weights(None) is None
     assert resolve_weights("/nowhere/x.msgpack") == "/nowhere/x.msgpack"
+
+
+def test_a_shipped_skill_exports_for_deploy_without_its_dataset(trained, tmp_path):
+    """`export.py shipped` on a fresh checkout: the golden inputs come from the shipped folder's
+    own frames, the WBC artifact is copied in, skills not shipped are listed as skipped."""
+    import runtime
+    from experiments import export, ship_skill
+
+    root, summary = trained
+    shipped = tmp_path / "skills"
+    ship_skill.main([summary["run_dir"], "--out", str(shipped / "button_press")])
+    demos = root / "demos"
+    demos.rename(root / "demos.away")  # the dataset is not part of a checkout
+    try:
+        rc = export.main(["shipped", "--out", str(tmp_path / "deploy"), "--shipped", str(shipped)])
+    finally:
+        (root / "demos.away").rename(demos)
+    assert rc == 0
+    art = runtime.load(tmp_path / "deploy" / "skills" / "press_button")
+    assert art.manifest.name == "press_button"
+    assert runtime.load(tmp_path / "deploy" / "wbc" / "artifact").manifest.name
+    assert not (tmp_path / "deploy" / "skills" / "pick").exists()
+
+
+def test_deploy_skill_overrides_must_name_a_scene_that_trains_the_skill():
+    from experiments.export import DEPLOY_SKILLS, deploy_skills
+
+    assert deploy_skills(("pick=tabletop_grasp",)) == {**DEPLOY_SKILLS, "pick": "tabletop_grasp"}
+    with pytest.raises(ValueError, match="does not train 'pick'"):
+        deploy_skills(("pick=button_press",))
+    with pytest.raises(ValueError, match="SKILL=SCENE"):
+        deploy_skills(("grasp",))
