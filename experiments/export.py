@@ -9,8 +9,10 @@ deploy step (`wbc.export`), loadable with `runtime.load(DIR)`. `skill`: a CLIP-A
 (`skills.export`: the chunk function with its frozen image backbone, the text tower and the
 tokenizer's vocabulary; `experiments/export_skill.py`), reloaded and re-checked after writing.
 `shipped`: the folder `experiments/deploy.py --artifacts` reads, from what `checkpoints/` ships:
-the WBC artifact copied to `wbc/artifact/`, and each deploy skill exported from its shipped
-training folder to `skills/<skill>/` (a skill whose folder is not shipped is listed as skipped,
+the shipped WBC exported to `wbc/artifact/` at the arm residual gain the demonstrations were
+collected through (`wbc.controller.DEMO_ARM_RESIDUAL_GAIN`, so every skill meets the arm it was
+trained on; `checkpoints/wbc/artifact` is the policy as trained, gain 1), and each deploy skill
+exported from its shipped training folder to `skills/<skill>/` (a skill whose folder is not shipped is listed as skipped,
 and deploy then stops at it).
 """
 
@@ -29,6 +31,7 @@ if not __package__:  # `python experiments/export.py`: the repo root, for `exper
 import tyro
 
 from experiments.cli import DEFAULT_WBC_CHECKPOINT, REPO_ROOT, Flat, parse
+from wbc.controller import DEMO_ARM_RESIDUAL_GAIN
 from wbc.export import ExportConfig, export_wbc
 
 
@@ -82,13 +85,15 @@ class ShippedArgs:
     Attributes:
       out: the deploy folder to write (`deploy.py --artifacts OUT`).
       shipped: the folder of shipped skills, one `<scene>/` per trained skill.
-      wbc: the WBC artifact copied to `OUT/wbc/artifact/`.
+      wbc: the WBC training checkpoint exported to `OUT/wbc/artifact/`.
+      arm_residual_gain: its arm residual scale (default: the demonstrations').
       skill: `skill=scene` pairs replacing the defaults (`DEPLOY_SKILLS`), e.g. `pick=tabletop_grasp`.
     """
 
     out: Path
     shipped: Path = REPO_ROOT / "checkpoints" / "skills"
-    wbc: Path = DEFAULT_WBC_CHECKPOINT / "artifact"
+    wbc: Path = DEFAULT_WBC_CHECKPOINT
+    arm_residual_gain: float = DEMO_ARM_RESIDUAL_GAIN
     skill: tuple[str, ...] = ()
 
 
@@ -123,13 +128,16 @@ def export_shipped_main(argv: list[str]) -> int:
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    if not (args.wbc / "manifest.json").is_file():
-        print(f"error: {args.wbc / 'manifest.json'} missing: not a WBC artifact", file=sys.stderr)
+    if not (args.wbc / "config.json").is_file():
+        print(f"error: {args.wbc} is not a train_wbc run directory", file=sys.stderr)
         return 2
-    shutil.copytree(args.wbc, args.out / "wbc" / "artifact", dirs_exist_ok=True)
+    wbc_out = args.out / "wbc" / "artifact"
+    shutil.rmtree(wbc_out, ignore_errors=True)
+    export_wbc(args.wbc, wbc_out, ExportConfig(arm_residual_gain=args.arm_residual_gain))
     report: dict[str, object] = {
         "out": str(args.out),
         "wbc": str(args.wbc),
+        "arm_residual_gain": args.arm_residual_gain,
         "skills": {},
         "skipped": {},
     }

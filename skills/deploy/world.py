@@ -35,7 +35,7 @@ from skills.deploy.robot import (
     actuator_gains,
 )
 from wbc.command import Command
-from wbc.controller import DEFAULT_WBC_CHECKPOINT
+from wbc.controller import DEFAULT_WBC_CHECKPOINT, DEMO_ARM_RESIDUAL_GAIN
 from wbc.export.sim2sim import DEPLOY_SAFETY
 
 log = logging.getLogger("deploy")
@@ -64,8 +64,9 @@ class WorldConfig:
       wbc: auto (the artifact if present, else in-process), artifact (required) or in-process.
       artifacts: folder with `wbc/artifact/` (or `wbc/`) and `skills/<skill>/` artifacts.
       wbc_checkpoint: the training checkpoint of the in-process WBC.
-      arm_residual_gain: the in-process WBC's arm residual scale (1: as trained; the demo tools
-        run `wbc.controller.DEMO_ARM_RESIDUAL_GAIN`).
+      arm_residual_gain: the in-process WBC's arm residual scale (1: as trained); default the
+        demonstrations' (`wbc.controller.DEMO_ARM_RESIDUAL_GAIN`), the arm the learned skills were
+        trained through (an artifact carries its own: `experiments/export.py shipped`).
       start: the waypoint the robot starts at ("" = the house's spawn pose, hallway/start).
       camera: the video's camera (deploy_track follows the trunk from above; head_cam, wrist_cam).
       video_fps: frames per second of the video (0 = no video).
@@ -80,7 +81,7 @@ class WorldConfig:
     wbc: str = "auto"
     artifacts: Path = DEFAULT_WBC_CHECKPOINT.parent
     wbc_checkpoint: Path = DEFAULT_WBC_CHECKPOINT
-    arm_residual_gain: float = 1.0
+    arm_residual_gain: float = DEMO_ARM_RESIDUAL_GAIN
     start: str = ""
     camera: str = TRACK_CAMERA
     video_fps: float = 5.0

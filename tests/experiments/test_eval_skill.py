@@ -120,7 +120,8 @@ def test_recorded_backbone_files_resolve_in_the_repository(tmp_path, monkeypatch
 
 def test_a_shipped_skill_exports_for_deploy_without_its_dataset(trained, tmp_path):
     """`export.py shipped` on a fresh checkout: the golden inputs come from the shipped folder's
-    own frames, the WBC artifact is copied in, skills not shipped are listed as skipped."""
+    own frames, the WBC is exported at the demonstrations' arm residual gain, skills not shipped
+    are listed as skipped."""
     import runtime
     from experiments import export, ship_skill
 
@@ -136,7 +137,8 @@ def test_a_shipped_skill_exports_for_deploy_without_its_dataset(trained, tmp_pat
     assert rc == 0
     art = runtime.load(tmp_path / "deploy" / "skills" / "press_button")
     assert art.manifest.name == "press_button"
-    assert runtime.load(tmp_path / "deploy" / "wbc" / "artifact").manifest.name
+    wbc = runtime.load(tmp_path / "deploy" / "wbc" / "artifact").manifest
+    assert wbc.robot.action_scale[-6:] == (0.0,) * 6  # the IK arm the demos were collected with
     assert not (tmp_path / "deploy" / "skills" / "pick").exists()
 
 
