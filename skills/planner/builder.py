@@ -255,7 +255,10 @@ def export_scenes(
                 for b in room.waypoints[i + 1 :]:
                     if ((a.x - b.x) ** 2 + (a.y - b.y) ** 2) ** 0.5 <= scene.connect_radius:
                         edges.append((f"{room.name}/{a.name}", f"{room.name}/{b.name}"))
-        edges.extend((a, b) for a, b in scene.connections)
+        # An explicit connection the radius rule already made (a variant's stance moved within
+        # reach, e.g. the door's with its door_x) is the same edge, not a duplicate to refuse.
+        by_radius = {frozenset(e) for e in edges}
+        edges.extend((a, b) for a, b in scene.connections if frozenset((a, b)) not in by_radius)
     if problems:
         raise SceneGraphError(problems)
     graph = SceneGraph(tuple(nodes), tuple(waypoints), tuple(edges))

@@ -339,3 +339,16 @@ def test_the_robot_stands_at_every_waypoint_as_in_its_scene(house):
         _teleport(model, data, s.x, s.y, s.yaw)
         assert _touching(model, data) == expected.get(s.station, set()), s.id
     h.reset(model, data, v)
+
+
+@pytest.mark.parametrize("split", ["id", "ood"])
+def test_every_house_variant_gives_a_valid_graph(split):
+    """Stances move with their station's variant (the door's with door_x): an explicit edge the
+    radius rule also makes is one edge, so no seed's graph is refused."""
+    for task in ("trash", "shelf"):
+        h = House(task)
+        for seed in range(30):
+            g = SceneGraph.from_dict(
+                export_scenes([from_layout(h.scene_graph(h.sample(seed, split)))])
+            )
+            assert len(g.edges) == len({frozenset(e) for e in g.edges}), (task, seed)

@@ -1,0 +1,53 @@
+"""experiments/deploy_trials.py: N deploy runs on consecutive house seeds, summarised per stage."""
+
+import json
+
+import pytest
+
+from experiments import deploy_trials
+from experiments.cli import REPO_ROOT
+from experiments.deploy_trials import summarize, table
+
+HALLWAY = "clean the trash in the hallway"
+
+
+def _record(seed, stages, success=False, stopped_by=None, calls=()):
+    return {"seed": seed, "success": success, "stages": stages, "stopped_by": stopped_by,
+            "reason": "", "calls": list(calls), "replans": 1, "sim_seconds": 1.0, "run_dir": ""}  # fmt: skip
+
+
+def test_summary_counts_stages_successes_and_endings():
+    st = lambda *on: {s: s in on for s in ("find", "pick", "carry", "place")}  # noqa: E731
+    records = [
+        _record(0, st("find", "pick", "carry", "place"), success=True,
+                calls=[("navigate", "success"), ("pick", "success"), ("place", "success")]),
+        _record(1, st("find"), stopped_by="MissingSkillArtifact", calls=[("navigate", "success")]),
+        _record(2, st("find", "pick"), calls=[("pick", "failure")]),
+    ]  # fmt: skip
+    s = summarize(records)
+    assert s["trials"] == 3 and s["task_success"] == 1 and s["replans"] == 3
+    assert {k: v["reached"] for k, v in s["stages"].items()} == {
+        "find": 3,
+        "pick": 2,
+        "carry": 1,
+        "place": 1,
+    }
+    assert s["ended"] == {"success": 1, "MissingSkillArtifact": 1, "call failed": 1}
+    assert s["calls"]["navigate:success"] == 2 and s["calls"]["pick:failure"] == 1
+    lo, hi = s["stages"]["find"]["ci95"]
+    assert 0.4 < lo < 1.0 and hi == pytest.approx(1.0)
+    assert "| pick | 2/3 |" in table(HALLWAY, s) and "| task | 1/3 |" in table(HALLWAY, s)
+    with pytest.raises(ValueError, match="no trials"):
+        summarize([])
+
+
+def test_one_trial_in_the_house_writes_its_summary(tmp_path):
+    artifacts = tmp_path / "artifacts"
+    artifacts.mkdir()
+    (artifacts / "wbc").symlink_to(REPO_ROOT / "checkpoints" / "wbc", target_is_directory=True)
+    res = deploy_trials.main([HALLWAY, "--trials", "1", "--first-seed", "3", "--out", str(tmp_path / "t"),
+                              "--artifacts", str(artifacts), "--video-fps", "0", "--nav-timeout-s", "8"])  # fmt: skip
+    (rec,) = res["records"]
+    assert rec["seed"] == 3 and not rec["success"] and rec["stopped_by"] == "MissingSkillArtifact"
+    assert json.loads((tmp_path / "t" / "trials.json").read_text())["summary"]["trials"] == 1
+    assert "| task | 0/1 |" in (tmp_path / "t" / "TRIALS.md").read_text()
