@@ -58,6 +58,7 @@ class DeployConfig:
       llm_timeout_s: per-request timeout for --llm.
       beam_width: nodes expanded per level (0 = the backend's default).
       nav_timeout_s: time budget of one navigation call [s].
+      skill_timeout_s: time budget of one learned skill call [s] (the scenes' episodes are 10-16 s).
       startup_s: time allowed to stand up and enter POLICY mode [s].
       out_dir: runs go to out_dir/<timestamp>/.
     """
@@ -71,6 +72,7 @@ class DeployConfig:
     llm_timeout_s: float = 60.0
     beam_width: int = 0
     nav_timeout_s: float = 60.0
+    skill_timeout_s: float = 60.0
     startup_s: float = 5.0
     out_dir: Path = Path("runs/deploy")
 
@@ -81,7 +83,7 @@ class DeployConfig:
             raise ValueError(
                 f"--scene must be 'house' (the world with a scene graph), got {self.scene!r}"
             )
-        for f in ("nav_timeout_s", "startup_s"):
+        for f in ("nav_timeout_s", "skill_timeout_s", "startup_s"):
             if not getattr(self, f) > 0:
                 raise ValueError(f"--{f.replace('_', '-')} must be > 0, got {getattr(self, f)}")
         if self.beam_width < 0:
@@ -199,7 +201,7 @@ def run(cfg: DeployConfig) -> dict[str, Any]:
 
         skills = {
             n: wrap(reg.make(n, cfg=NavigationConfig(timeout_s=cfg.nav_timeout_s)))
-            if n == nav else wrap(learned_skill(reg.spec(n), cfg.world.artifacts))
+            if n == nav else wrap(learned_skill(reg.spec(n), cfg.world.artifacts, cfg.skill_timeout_s))
             for n in reg.names
         }  # fmt: skip
         executor = PlanExecutor(

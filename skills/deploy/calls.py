@@ -130,11 +130,12 @@ class ArtifactSkill:
         return outcome(Status.TIMEOUT, f"no end signal within {timeout:.1f} s")
 
 
-def learned_skill(spec: SkillSpec, artifacts: Path) -> Skill:
-    """The skill `spec.name` from `artifacts/skills/<name>/`, or its `MissingSkill`."""
+def learned_skill(spec: SkillSpec, artifacts: Path, timeout_s: float = 60.0) -> Skill:
+    """The skill `spec.name` from `artifacts/skills/<name>/` (its calls' time budget `timeout_s`
+    unless the request sets one), or its `MissingSkill`."""
     path = skill_artifact_dir(artifacts, spec.name)
     if (path / MANIFEST).is_file():
-        return ArtifactSkill(spec, path)
+        return ArtifactSkill(spec, path, timeout_s=timeout_s)
     return MissingSkill(spec, path)
 
 
