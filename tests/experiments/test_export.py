@@ -25,7 +25,7 @@ def test_defaults_export_cpu_and_cuda():
 @pytest.mark.parametrize("argv", [[], ["skill-typo", "x"], ["--out", "a"]])
 def test_unknown_or_missing_kind_is_a_usage_error(argv, capsys):
     assert script.main(argv) == 2
-    assert "usage: export.py {wbc,skill}" in capsys.readouterr().err
+    assert "usage: export.py {wbc,skill,shipped}" in capsys.readouterr().err
 
 
 def test_help_lists_the_kinds(capsys):
@@ -51,3 +51,11 @@ def test_skill_kind_reaches_the_skill_exporter(capsys):
         script.main(["skill", "--help"])
     assert e.value.code == 0
     assert "--golden-frames" in capsys.readouterr().out
+
+
+def test_shipped_refuses_a_wbc_folder_that_is_not_a_run(tmp_path, capsys):
+    argv = ["shipped", "--out", str(tmp_path / "a"), "--wbc", str(tmp_path)]
+    assert script.main(argv) == 2
+    assert "not a train_wbc run directory" in capsys.readouterr().err
+    assert script.main(["shipped", "--out", str(tmp_path / "a"), "--skill", "pick=door_open"]) == 2
+    assert "does not train 'pick'" in capsys.readouterr().err
