@@ -160,6 +160,7 @@ def run(cfg: DeployConfig) -> dict[str, Any]:
     from rich.console import Console
 
     from skills.deploy.calls import (
+        ArtifactSkill,
         MissingSkillArtifact,
         RecordedSkill,
         RecordingPlanner,
@@ -211,6 +212,11 @@ def run(cfg: DeployConfig) -> dict[str, Any]:
         try:
             startup = world.robot.start(cfg.startup_s, world.hold)
             log.info("standing, POLICY mode after %.2f s", startup)
+            # The hand pose of stand-up is where every demonstration started: learned skills
+            # return to it before they act (`ArtifactSkill.ready_command`).
+            for s in skills.values():
+                if isinstance(s.skill, ArtifactSkill):
+                    s.skill.ready_command = world.robot.last_command
             report = executor.execute(result.plan, start)
             success, reason = report.success, report.reason
         except (MissingSkillArtifact, UnsupportedSkillArtifact, SafetyStop, StartupError) as e:

@@ -8,8 +8,12 @@ the robot sinks slowly instead of collapsing or thrashing). Rules, each a pure f
   nearly still.
 - stale robot state (older than `max_state_age`) -> DAMPING on the first tick that sees it, so
   within one control period of crossing the limit.
-- tilt beyond `max_tilt` (walk-these-ways' tilt stop), a joint over `overspeed` x its speed limit,
-  or a non-finite state -> DAMPING.
+- tilt beyond `max_tilt` (walk-these-ways' tilt stop) or a non-finite state -> DAMPING.
+- a joint over `overspeed` x its speed limit on `overspeed_ticks` consecutive state samples, or
+  over `overspeed_hard` x on one -> DAMPING. A runaway joint stays fast; the trained gait's
+  swing-leg touchdowns do not: in C MuJoCo the shipped WBC's calves exceed 1.2 x their rated
+  15.55 rad/s on 1-2 % of 50 Hz samples when walking at 0.45-0.8 m/s (peaks 1.56 x), never on
+  two samples in a row (docs/notes/deploy.md), so a one-sample rule stopped normal walks.
 - under the policy, a trunk below `min_base_height` (a fall; the height of the state estimator)
   -> DAMPING. Not in STAND_UP: a robot rises from lying lower than that.
 - a non-finite policy output -> DAMPING (never clamped into something that looks valid).
@@ -62,7 +66,9 @@ class SafetyConfig:
     max_state_age: float = 0.03  # s: 1.5 periods at 50 Hz, 15 missed packets at 500 Hz
     max_command_age: float = 0.25  # s without a fresh high-level command -> zero twist / hold
     max_tilt: float = 1.0  # rad between trunk z and world z
-    overspeed: float = 1.2  # measured |dq| above overspeed * dq_max -> damping
+    overspeed: float = 1.2  # measured |dq| above overspeed * dq_max, sustained -> damping
+    overspeed_ticks: int = 2  # consecutive state samples over `overspeed` that damp
+    overspeed_hard: float = 1.8  # measured |dq| above this * dq_max on one sample -> damping
     reset_speed: float = 0.2  # rad/s: all joints slower than this to leave DAMPING
     zero_on_stale: tuple[str, ...] = ("twist",)  # command fields zeroed when stale; others hold
     min_base_height: float | None = None  # m: a lower trunk under the policy -> damping
@@ -84,6 +90,11 @@ class SafetyConfig:
         if steps.ndim > 1 or (steps.ndim == 1 and len(steps) != n):
             raise ValueError(
                 f"SafetyConfig.max_target_step needs 1 or {n} entries, got {steps.shape}"
+            )
+        if not (self.overspeed_ticks >= 1 and self.overspeed_hard >= self.overspeed > 0):
+            raise ValueError(
+                "SafetyConfig: overspeed_ticks >= 1 and overspeed_hard >= overspeed > 0, got "
+                f"{self.overspeed_ticks}, {self.overspeed_hard}, {self.overspeed}"
             )
         if np.any(~(steps > 0)) or self.stand_up_seconds <= 0 or self.max_state_age <= 0:
             raise ValueError("SafetyConfig: max_target_step, stand_up_seconds, max_state_age > 0")
@@ -180,6 +191,7 @@ class SafetyState:
     start_pose: np.ndarray  # measured pose when STAND_UP began
     last_q: np.ndarray  # the last commanded target (the step limit's reference)
     reason: str = ""  # why the last DAMPING was entered
+    over_ticks: int = 0  # consecutive state samples with a joint over `overspeed` x dq_max
 
 
 def initial_state(n: int, now: float) -> SafetyState:
@@ -202,12 +214,20 @@ def state_fault(cfg: SafetyConfig, rs: RobotState, now: float) -> str | None:
         return "non-finite robot state"
     if (angle := tilt(rs.base_quat)) > cfg.max_tilt:
         return f"tilt {angle:.2f} rad > {cfg.max_tilt:.2f}"
-    over = np.abs(rs.joint_vel) > cfg.overspeed * np.asarray(cfg.dq_max)
-    if np.any(over):
-        return (
-            f"joint {int(np.argmax(over))} over speed ({rs.joint_vel[np.argmax(over)]:.1f} rad/s)"
-        )
     return None
+
+
+def speed_fault(cfg: SafetyConfig, rs: RobotState, over_ticks: int) -> tuple[str | None, int]:
+    """The over-speed rule on a finite state: (why it damps or None, the new count of consecutive
+    samples over `overspeed` x dq_max; `over_ticks` is the count before this sample)."""
+    speed, dq_max = np.abs(rs.joint_vel), np.asarray(cfg.dq_max)
+    over = speed > cfg.overspeed * dq_max
+    ticks = over_ticks + 1 if np.any(over) else 0
+    hard = speed > cfg.overspeed_hard * dq_max
+    if np.any(hard) or ticks >= cfg.overspeed_ticks:
+        j = int(np.argmax(hard)) if np.any(hard) else int(np.argmax(over))
+        return f"joint {j} over speed ({rs.joint_vel[j]:.1f} rad/s, {ticks} sample(s))", ticks
+    return None, ticks
 
 
 def fall_fault(cfg: SafetyConfig, rs: RobotState) -> str | None:
@@ -243,6 +263,10 @@ def update_mode(
     if op.estop:
         return st if st.mode == Mode.DAMPING else to(Mode.DAMPING, "e-stop")
     fault = state_fault(cfg, rs, now)
+    if fault is None:
+        fault, ticks = speed_fault(cfg, rs, st.over_ticks)
+        if ticks != st.over_ticks:
+            st = dataclasses.replace(st, over_ticks=ticks)
     if st.mode == Mode.POLICY and fault is None:
         fault = fall_fault(cfg, rs)
     if st.mode in (Mode.STAND_UP, Mode.POLICY) and fault is not None:

@@ -14,6 +14,10 @@ then `target`); the skill drives the base twist of `wbc.command.Command` through
   raised to `min_speed` / `min_yaw_rate` while outside the tolerances: the shipped WBC stands
   still under small twists (docs/notes/deploy.md), so a PD that tapers off near the goal would
   stop short and stall;
+- a turn toward a far goal (facing more than 45 deg away from it) creeps forward at `turn_speed`:
+  the shipped WBC stops stepping after ~0.4 rad of a pure in-place left turn below its top yaw
+  rate, but keeps turning when the turn has a small forward part (a tight arc); near the goal
+  and in the final alignment it turns in place at no less than `min_yaw_rate`;
 - it fails with "stalled" when the progress measure (distance + `yaw_weight` x heading error) has
   not dropped by `stall_min_progress` within `stall_window_s`, and times out after `timeout_s`.
 
@@ -59,6 +63,12 @@ class NavigationConfig:
         0.4: 0.19 m/s, 0.6: 0.67 m/s walked; docs/notes/deploy.md).
       min_yaw_rate: least yaw rate [rad/s] commanded while the heading error exceeds `yaw_tol`
         (0: none).
+      turn_speed: forward speed [m/s] commanded while turning toward a goal farther than
+        `turn_creep_dist` (0: turn in place). The shipped WBC's in-place left turns stop after
+        ~0.4 rad below +1.0 rad/s (right turns from -0.8 keep going); with 0.3 m/s forward it
+        turns at 0.8-1.0 rad/s either way on an arc of ~0.2 m radius (docs/notes/deploy.md).
+      turn_creep_dist: goals nearer than this [m] (and the final alignment) are turned to in
+        place: a unicycle cannot reach a point inside its turning circle.
       stall_window_s: time [s] without progress after which the skill reports a stall.
       stall_min_progress: progress [m-equivalent] that resets the stall timer.
       yaw_weight: metres per radian of heading error in the progress measure.
@@ -75,7 +85,9 @@ class NavigationConfig:
     limits: CommandLimits = dataclasses.field(default_factory=CommandLimits)
     max_speed: float = 0.8
     min_speed: float = 0.45
-    min_yaw_rate: float = 0.6
+    min_yaw_rate: float = 1.0
+    turn_speed: float = 0.3
+    turn_creep_dist: float = 0.8
     stall_window_s: float = 2.0
     stall_min_progress: float = 0.05
     yaw_weight: float = 0.25
@@ -93,6 +105,11 @@ class NavigationConfig:
         for f in ("pos_tol", "yaw_tol", "pass_tol", "max_speed", "stall_window_s", "timeout_s"):
             if getattr(self, f) <= 0.0:
                 raise ValueError(f"NavigationConfig.{f} must be > 0, got {getattr(self, f)}")
+        if self.turn_speed > self.max_speed:
+            raise ValueError(
+                f"NavigationConfig.turn_speed ({self.turn_speed}) must be <= max_speed "
+                f"({self.max_speed})"
+            )
         if self.min_speed > self.max_speed:
             raise ValueError(
                 f"NavigationConfig.min_speed ({self.min_speed}) must be <= max_speed "
@@ -166,6 +183,11 @@ def pd_twist(
     vx, vy = vx * scale, vy * scale
     if lim.vy == (0.0, 0.0):
         vy = 0.0
+    # A left turn in place stalls the shipped WBC below its top yaw rate; a turn with a forward
+    # creep does not. Near the goal (inside the arc) it turns in place at `min_yaw_rate`.
+    far = math.hypot(ex, ey) > cfg.turn_creep_dist
+    if not facing and far and vx < cfg.turn_speed:
+        vx = min(cfg.turn_speed, lim.vx[1])
     if abs(eyaw) > cfg.yaw_tol and 0.0 < abs(wz) < cfg.min_yaw_rate:
         wz = math.copysign(cfg.min_yaw_rate, wz)
     wz = min(max(wz, lim.yaw_rate[0]), lim.yaw_rate[1])
@@ -201,7 +223,7 @@ class NavigationSkill:
         cfg = self.cfg
         if request.target is None:
             return SkillOutcome(Status.FAILURE, "navigate needs a target pose")
-        goals = (*request.path, request.target)
+        goals = (*[(p, cfg.pass_tol) for p in request.path], (request.target, cfg.pos_tol))
         timeout = request.timeout_s if request.timeout_s is not None else cfg.timeout_s
         dt = robot.control_dt
         t0 = robot.time()
@@ -220,17 +242,17 @@ class NavigationSkill:
                 metrics={
                     "nav/pos_error": pose.distance(request.target),
                     "nav/yaw_error": abs(wrap_angle(request.target.yaw - pose.yaw)),
-                    "nav/waypoints_passed": float(i),
+                    "nav/waypoints_passed": float(min(i, len(request.path))),
                     "nav/start_distance": start.distance(request.target),
                 },
             )
 
         while True:
             pose = robot.base_pose()
-            goal = goals[i]
+            goal, passed_within = goals[i]
             final = i == len(goals) - 1
             dist = pose.distance(goal)
-            if not final and dist <= cfg.pass_tol:
+            if not final and dist <= passed_within:
                 i, prev, best, t_best = i + 1, None, math.inf, robot.time()
                 continue
             yaw_err = abs(wrap_angle(goal.yaw - pose.yaw))

@@ -20,6 +20,8 @@ from typing import Any
 import numpy as np
 
 from skills.interface import (
+    Effect,
+    Precondition,
     RobotInterface,
     Skill,
     SkillOutcome,
@@ -29,6 +31,11 @@ from skills.interface import (
 )
 
 MANIFEST = "manifest.json"
+# Per-finger opening [m] below which a closed hand holds nothing: the thinnest object of the
+# grasp pools is 20 mm across (a wrapper, a marker 28 mm), so a held one keeps each finger >= 10 mm
+# open less the contacts' penetration; a hand closed on nothing reaches ~0.
+MIN_HELD_OPENING = 0.004
+READY_TOL = 0.03  # [m] the hand counts as at the skill's start pose within this
 
 
 class MissingSkillArtifact(RuntimeError):
@@ -76,13 +83,34 @@ class ArtifactSkill:
     its manifest) and sends the action as a WBC command with the twist clipped to the WBC's
     limits. It ends SUCCESS on the end signal, FAILURE on a missing text argument, camera or a
     non-finite action, TIMEOUT after the time budget.
+
+    The end signal of a grasping skill (`Effect.GRASP`) is checked against the gripper, as the
+    paper's robot checks it sees the object in its hand: a hand closed on nothing (each finger
+    within `min_held_opening` of closed, from the robot's own state, not the simulator's) is a
+    FAILURE, so the executor retries or replans instead of carrying nothing to the bin.
+
+    A skill that starts with an empty hand first returns the hand to `ready_command` (the pose
+    the deployment started in, which is where every demonstration started: set by the caller
+    after stand-up) with the gripper open, for `ready_s`, when the last command has it elsewhere:
+    a retry after a failed grasp then starts where the policy was trained to start, not at the
+    lift-and-hold pose that ends its demonstrations (which would fire the end signal at once).
     """
 
-    def __init__(self, spec: SkillSpec, path: Path, timeout_s: float = 60.0):
+    def __init__(
+        self,
+        spec: SkillSpec,
+        path: Path,
+        timeout_s: float = 60.0,
+        min_held_opening: float = MIN_HELD_OPENING,
+        ready_s: float = 1.5,
+    ):
         import runtime
         from runtime.skill import ArtifactSkill as Runner
 
         self._spec, self.path, self.timeout_s = spec, path, timeout_s
+        self.min_held_opening = float(min_held_opening)
+        self.ready_command: Any = None  # a wbc.command.Command, set after stand-up
+        self.ready_s = float(ready_s)
         self.artifact = runtime.load(path)  # a bad artifact fails here, naming file and field
         try:
             self.runner = Runner(self.artifact)
@@ -111,6 +139,8 @@ class ArtifactSkill:
         except ValueError as e:
             return outcome(Status.FAILURE, str(e))
         timeout = request.timeout_s if request.timeout_s is not None else self.timeout_s
+        self._get_ready(robot)
+        t0 = robot.time()
         hold = self.runner.hold_steps(1.0 / robot.control_dt)
         limits = CommandLimits()
         while robot.time() - t0 < timeout:
@@ -123,11 +153,46 @@ class ArtifactSkill:
             if not (np.all(np.isfinite(action)) and np.isfinite(last_p)):
                 return outcome(Status.FAILURE, "skill artifact returned a non-finite action")
             if stop:
+                empty = self._empty_hand(obs["state"], robot.last_command)
+                if empty:
+                    return outcome(Status.FAILURE, f"end signal {empty}")
                 return outcome(Status.SUCCESS, "end signal")
             robot.send(action_to_command(action, limits))
             for _ in range(hold):
                 robot.step()
         return outcome(Status.TIMEOUT, f"no end signal within {timeout:.1f} s")
+
+
+    def _get_ready(self, robot: RobotInterface) -> None:
+        """Bring the hand back to `ready_command` (see the class docstring), if it is away."""
+        ready, last = self.ready_command, robot.last_command
+        if ready is None or Precondition.HAND_EMPTY not in self._spec.preconditions:
+            return
+        if last is not None:
+            away = float(np.linalg.norm(np.asarray(last.ee_pos) - np.asarray(ready.ee_pos)))
+            if away <= READY_TOL and float(last.gripper) < 0.5:
+                return
+        command = dataclasses.replace(
+            ready, base_twist=np.zeros(3, np.float32), gripper=np.float32(0.0)
+        )
+        for _ in range(int(round(self.ready_s / robot.control_dt))):
+            robot.send(command)
+            robot.step()
+
+    def _empty_hand(self, state: Any, command: Any) -> str:
+        """Why a grasp's end signal came with nothing held ("" when something is, or the skill
+        does not grasp)."""
+        if Effect.GRASP not in self._spec.effects:
+            return ""
+        if command is None or float(command.gripper) < 0.5:
+            return "with the gripper not commanded closed"
+        opening = float(state.gripper_pos)
+        if opening >= self.min_held_opening:
+            return ""
+        return (
+            f"with nothing in the gripper (finger opening {opening * 1000:.1f} mm < "
+            f"{self.min_held_opening * 1000:.1f} mm)"
+        )
 
 
 def learned_skill(spec: SkillSpec, artifacts: Path, timeout_s: float = 60.0) -> Skill:

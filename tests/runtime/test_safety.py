@@ -194,9 +194,27 @@ def test_velocity_and_feedforward_clamped(cfg):
 def test_measured_overspeed_damps(cfg):
     st, t = in_policy(cfg)
     vel = np.zeros(N)
-    vel[14] = 2.0 * cfg.dq_max[14]
+    vel[14] = 2.0 * cfg.dq_max[14]  # over overspeed_hard: at once
     st = update_mode(cfg, st, rs(t, vel=vel), t, Operator())
     assert st.mode == Mode.DAMPING and "speed" in st.reason
+
+
+def test_sustained_overspeed_damps_and_a_one_sample_spike_does_not(cfg):
+    """Over `overspeed` x the limit: a touchdown spike (one sample) is let through, a joint that
+    stays fast damps on the `overspeed_ticks`-th sample, and a slow sample resets the count."""
+    assert cfg.overspeed_ticks == 2 and cfg.overspeed < 1.5 < cfg.overspeed_hard
+    st, t = in_policy(cfg)
+    fast, slow = np.zeros(N), np.zeros(N)
+    fast[5] = -1.5 * cfg.dq_max[5]
+    for vel in (fast, slow, fast, slow):  # isolated spikes
+        t += cfg.control_dt
+        st = update_mode(cfg, st, rs(t, vel=vel), t, Operator())
+        assert st.mode == Mode.POLICY
+    for i in range(cfg.overspeed_ticks):
+        t += cfg.control_dt
+        st = update_mode(cfg, st, rs(t, vel=fast), t, Operator())
+        assert st.mode == (Mode.DAMPING if i == cfg.overspeed_ticks - 1 else Mode.POLICY)
+    assert "joint 5 over speed" in st.reason and "2 sample(s)" in st.reason
 
 
 @pytest.mark.parametrize("axis", [1, 2])  # roll about x, pitch about y
@@ -321,7 +339,8 @@ def test_measured_speed_over_the_manifest_limit_damps(tight):
     vel = np.zeros(N)
     vel[13] = 1.3 * tight.dq_max[13]  # under the robot's own limit x overspeed, over the manifest's
     assert abs(vel[13]) < tight.overspeed * robot_io.joint_limits().dq_max[13]
-    st = update_mode(tight, st, rs(t, vel=vel), t, Operator())
+    for _ in range(tight.overspeed_ticks):  # sustained
+        st = update_mode(tight, st, rs(t, vel=vel), t, Operator())
     assert st.mode == Mode.DAMPING and "speed" in st.reason
 
 

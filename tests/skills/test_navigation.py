@@ -96,8 +96,11 @@ def test_pd_twist_points_at_goal_and_clips():
     )
     assert tw[0] == pytest.approx(cfg.limits.vx[1]) and tw[1] == pytest.approx(0.0)
     assert err[0] == pytest.approx(10.0)
-    # Goal behind: turn in place first (no forward speed while facing away).
+    # Goal far behind: turn at full rate on a tight arc (the forward creep only, while facing
+    # away); near behind: turn in place.
     tw, _ = pd_twist(cfg, Pose2D(0, 0, 0), Pose2D(-2.0, 0.1), align=False, prev_error=None, dt=0.02)
+    assert tw[0] == pytest.approx(cfg.turn_speed) and abs(tw[2]) == pytest.approx(cfg.limits.yaw_rate[1])
+    tw, _ = pd_twist(cfg, Pose2D(0, 0, 0), Pose2D(-0.5, 0.1), align=False, prev_error=None, dt=0.02)
     assert tw[0] == pytest.approx(0.0) and abs(tw[2]) == pytest.approx(cfg.limits.yaw_rate[1])
 
 
@@ -112,11 +115,16 @@ def test_pd_twist_keeps_the_command_above_the_wbc_deadband_until_in_tolerance():
     tw, _ = pd_twist(cfg, start, Pose2D(0.05, 0.0), align=False, prev_error=None, dt=0.02)
     assert tw[0] == pytest.approx(cfg.kp_lin * 0.05)  # within pos_tol: the plain PD
     tw, _ = pd_twist(cfg, start, Pose2D(0.0, 0.0, 0.2), align=True, prev_error=None, dt=0.02)
-    assert tw[2] == pytest.approx(cfg.min_yaw_rate)  # 2.0 * 0.2 < 0.6
+    assert tw[2] == pytest.approx(cfg.min_yaw_rate)  # 2.0 * 0.2 < 1.0
     tw, _ = pd_twist(cfg, start, Pose2D(0.0, 0.0, 0.05), align=True, prev_error=None, dt=0.02)
     assert tw[2] == pytest.approx(cfg.kp_yaw * 0.05)  # within yaw_tol
-    tw, _ = pd_twist(cfg, start, Pose2D(-2.0, 0.1), align=False, prev_error=None, dt=0.02)
+    tw, _ = pd_twist(cfg, start, Pose2D(-0.5, 0.1), align=False, prev_error=None, dt=0.02)
     assert math.hypot(tw[0], tw[1]) == pytest.approx(cfg.kp_lin * 0.1)  # turning: no boost
+    tw, _ = pd_twist(cfg, start, Pose2D(-2.0, 0.1), align=False, prev_error=None, dt=0.02)
+    assert tw[0] == pytest.approx(cfg.turn_speed)  # far: the creep, not the min_speed boost
+    assert tw[1] == pytest.approx(cfg.kp_lin * 0.1)
+    tw, _ = pd_twist(cfg, start, Pose2D(0.0, 0.0, 2.0), align=True, prev_error=None, dt=0.02)
+    assert tw[0] == pytest.approx(0.0)  # the final alignment turns in place
     off = NavigationConfig(min_speed=0.0, min_yaw_rate=0.0)
     tw, _ = pd_twist(off, start, Pose2D(0.2, 0.0), align=False, prev_error=None, dt=0.02)
     assert tw[0] == pytest.approx(off.kp_lin * 0.2)
@@ -126,6 +134,7 @@ def test_pd_twist_keeps_the_command_above_the_wbc_deadband_until_in_tolerance():
     "kw, message",
     [
         ({"min_speed": 0.9}, "min_speed"),
+        ({"turn_speed": 0.9}, "turn_speed"),
         ({"pos_tol": 0.0}, "pos_tol must be > 0"),
         ({"pass_tol": 0.05}, "pass_tol"),
         ({"kp_lin": -1.0}, "kp_lin"),

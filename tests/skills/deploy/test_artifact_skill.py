@@ -1,6 +1,8 @@
 """An exported skill artifact runs as a deployment's skill call: texts from the request, one policy
 step per frame period, commands to the robot, and the outcomes a caller must tell apart."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -82,3 +84,84 @@ def test_a_wbc_artifact_in_a_skill_folder_is_unsupported(tmp_path):
     shutil.copytree(REPO_ROOT / "checkpoints" / "wbc" / "artifact", dst)
     with pytest.raises(UnsupportedSkillArtifact, match="not a skill artifact"):
         learned_skill(PICK, tmp_path)
+
+
+class _Ends:
+    """A runner step that signals the end on its first call, hand commanded closed or open."""
+
+    def __init__(self, gripper):
+        self.gripper = gripper
+
+    def __call__(self, obs, proprio):
+        from wbc.command import COMMAND_SIZE
+
+        action = np.zeros(COMMAND_SIZE, np.float32)
+        action[3:6], action[6], action[-1] = (0.45, 0.0, 0.25), 1.0, self.gripper
+        return action, 0.99, True
+
+
+@pytest.mark.parametrize(
+    "opening, gripper, status, reason",
+    [
+        (0.0005, 1.0, Status.FAILURE, "nothing in the gripper (finger opening 0.5 mm < 4.0 mm)"),
+        (0.012, 1.0, Status.SUCCESS, "end signal"),
+        (0.012, 0.0, Status.FAILURE, "gripper not commanded closed"),
+    ],
+)
+def test_a_grasps_end_signal_with_an_empty_hand_is_a_failure(artifacts, opening, gripper, status, reason):
+    from wbc.command import Command
+
+    skill = learned_skill(PICK, artifacts)
+    robot = FakeRobot()
+    observe = robot.observe
+
+    def holding():
+        obs = observe()
+        import dataclasses
+
+        return {**obs, "state": dataclasses.replace(obs["state"], gripper_pos=opening)}
+
+    robot.observe = holding
+    # The hand state of the last command: the end signal is read before this step's send.
+    robot.send(Command.from_array(_Ends(gripper)(None, None)[0]))
+    skill.runner.step = _Ends(gripper)
+    out = skill.run(robot, SkillRequest(args={"object": "red cube"}, timeout_s=1.0))
+    assert out.status is status and reason in out.reason, out
+
+
+def test_a_place_is_not_checked_for_a_held_object(artifacts):
+    from skills.deploy.calls import ArtifactSkill
+    from skills.registry import PLACE
+
+    skill = ArtifactSkill(PLACE, artifacts / "skills" / PICK.name)
+    skill.runner.step = _Ends(0.0)
+    robot = FakeRobot()
+    out = skill.run(robot, SkillRequest(args={"object": "red cube", "receptacle": "bin"}, timeout_s=1.0))
+    assert out.status is Status.SUCCESS, out
+
+
+def test_a_skill_that_starts_empty_handed_first_returns_the_hand_to_its_start_pose(artifacts):
+    """A retry after a failed grasp starts where the demonstrations started, gripper open."""
+    from wbc.command import Command
+
+    skill = learned_skill(PICK, artifacts)
+    ready = Command(
+        base_twist=np.zeros(3, np.float32), ee_pos=np.array([0.45, 0.0, 0.25], np.float32),
+        ee_quat=np.array([1.0, 0, 0, 0], np.float32), gripper=np.float32(0.0),
+    )  # fmt: skip
+    skill.ready_command = ready
+    skill.runner.step = _Ends(1.0)
+    robot = FakeRobot()
+    lifted = Command.from_array(_Ends(1.0)(None, None)[0])  # the hand closed, elsewhere
+    robot.send(dataclasses.replace(lifted, ee_pos=np.array([0.6, 0.0, -0.2], np.float32)))
+    skill.run(robot, SkillRequest(args={"object": "red cube"}, timeout_s=1.0))
+    moves = robot.sent[1:]
+    assert len(moves) == round(skill.ready_s / robot.control_dt) == robot.ticks
+    for c in moves:
+        np.testing.assert_array_equal(c.ee_pos, ready.ee_pos)
+        assert float(c.gripper) == 0.0 and not np.any(c.base_twist)
+    # At the start pose already: no move.
+    robot = FakeRobot()
+    robot.send(ready)
+    skill.run(robot, SkillRequest(args={"object": "red cube"}, timeout_s=1.0))
+    assert robot.ticks == 0
