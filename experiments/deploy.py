@@ -221,6 +221,21 @@ def run(cfg: DeployConfig) -> dict[str, Any]:
             success, reason = report.success, report.reason
         except (MissingSkillArtifact, UnsupportedSkillArtifact, SafetyStop, StartupError) as e:
             reason, stopped_by = str(e), type(e).__name__
+        # The executor's word is what the skills reported; the task is done only when the house's
+        # own detector of its last stage saw it (a grasp that ended on its signal with nothing
+        # lifted, then a "place", completes the plan but not the task).
+        detectors = world.recorder.summary()
+        plan_completed = success
+        stages = detectors["stages"]
+        task_done = bool(detectors["latched"][stages[-1]]) if stages else False
+        success = plan_completed and task_done
+        if plan_completed and not stages:
+            reason = "every call reported success; this scene has no detector to confirm the task"
+        elif plan_completed and not task_done:
+            reason = (
+                f"every call reported success, but the {detectors['stages'][-1]!r} detector never "
+                "saw the task done"
+            )
         log.info("%s: %s", "success" if success else "stopped", reason or "all calls succeeded")
         rows = [r.to_dict() for r in records]
         outcome = {
@@ -236,9 +251,10 @@ def run(cfg: DeployConfig) -> dict[str, Any]:
             "calls": rows,
             "replans": replans,
             "success": success,
+            "plan_completed": plan_completed,
             "reason": reason,
             "stopped_by": stopped_by,
-            "detectors": world.recorder.summary(),
+            "detectors": detectors,
             "loop": world.robot.loop.log.summary(),
             "safety_mode": world.robot.mode.name,
             "safety_overrides": {k: v for k, v in SAFETY.items()},

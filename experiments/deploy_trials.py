@@ -35,6 +35,7 @@ def trial_record(outcome: dict[str, Any]) -> dict[str, Any]:
     return {
         "seed": outcome["seed"],
         "success": bool(outcome["success"]),
+        "plan_completed": bool(outcome.get("plan_completed", outcome["success"])),
         "stages": dict(outcome["detectors"]["latched"]),
         "stopped_by": outcome.get("stopped_by"),
         "reason": outcome.get("reason", ""),
@@ -54,7 +55,9 @@ def summarize(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
     reached = {s: sum(bool(r["stages"].get(s)) for r in records) for s in stages}
     wins = sum(r["success"] for r in records)
     ended = Counter(
-        r["stopped_by"] or ("success" if r["success"] else "call failed") for r in records
+        r["stopped_by"]
+        or ("success" if r["success"] else "plan done, task not" if r.get("plan_completed") else "call failed")
+        for r in records
     )
     calls = Counter(f"{skill}:{status}" for r in records for skill, status in r["calls"])
     return {

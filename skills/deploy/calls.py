@@ -156,6 +156,9 @@ class ArtifactSkill:
                 empty = self._empty_hand(obs["state"], robot.last_command)
                 if empty:
                     return outcome(Status.FAILURE, f"end signal {empty}")
+                if Effect.GRASP in self._spec.effects:
+                    opening = float(obs["state"].gripper_pos) * 1000
+                    return outcome(Status.SUCCESS, f"end signal, holding ({opening:.1f} mm open)")
                 return outcome(Status.SUCCESS, "end signal")
             robot.send(action_to_command(action, limits))
             for _ in range(hold):

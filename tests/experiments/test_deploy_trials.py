@@ -23,20 +23,25 @@ def test_summary_counts_stages_successes_and_endings():
                 calls=[("navigate", "success"), ("pick", "success"), ("place", "success")]),
         _record(1, st("find"), stopped_by="MissingSkillArtifact", calls=[("navigate", "success")]),
         _record(2, st("find", "pick"), calls=[("pick", "failure")]),
+        # Every call said success but the detectors saw no pick: not a task success.
+        {**_record(3, st("find"), calls=[("pick", "success"), ("place", "success")]),
+         "plan_completed": True},
     ]  # fmt: skip
     s = summarize(records)
-    assert s["trials"] == 3 and s["task_success"] == 1 and s["replans"] == 3
+    assert s["trials"] == 4 and s["task_success"] == 1 and s["replans"] == 4
     assert {k: v["reached"] for k, v in s["stages"].items()} == {
-        "find": 3,
+        "find": 4,
         "pick": 2,
         "carry": 1,
         "place": 1,
     }
-    assert s["ended"] == {"success": 1, "MissingSkillArtifact": 1, "call failed": 1}
+    assert s["ended"] == {
+        "success": 1, "MissingSkillArtifact": 1, "call failed": 1, "plan done, task not": 1
+    }  # fmt: skip
     assert s["calls"]["navigate:success"] == 2 and s["calls"]["pick:failure"] == 1
     lo, hi = s["stages"]["find"]["ci95"]
     assert 0.4 < lo < 1.0 and hi == pytest.approx(1.0)
-    assert "| pick | 2/3 |" in table(HALLWAY, s) and "| task | 1/3 |" in table(HALLWAY, s)
+    assert "| pick | 2/4 |" in table(HALLWAY, s) and "| task | 1/4 |" in table(HALLWAY, s)
     with pytest.raises(ValueError, match="no trials"):
         summarize([])
 

@@ -104,7 +104,7 @@ class _Ends:
     "opening, gripper, status, reason",
     [
         (0.0005, 1.0, Status.FAILURE, "nothing in the gripper (finger opening 0.5 mm < 4.0 mm)"),
-        (0.012, 1.0, Status.SUCCESS, "end signal"),
+        (0.012, 1.0, Status.SUCCESS, "end signal, holding (12.0 mm open)"),
         (0.012, 0.0, Status.FAILURE, "gripper not commanded closed"),
     ],
 )
