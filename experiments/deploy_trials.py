@@ -56,7 +56,13 @@ def summarize(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
     wins = sum(r["success"] for r in records)
     ended = Counter(
         r["stopped_by"]
-        or ("success" if r["success"] else "plan done, task not" if r.get("plan_completed") else "call failed")
+        or (
+            "success"
+            if r["success"]
+            else "plan done, task not"
+            if r.get("plan_completed")
+            else "call failed"
+        )
         for r in records
     )
     calls = Counter(f"{skill}:{status}" for r in records for skill, status in r["calls"])

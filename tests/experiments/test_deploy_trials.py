@@ -56,3 +56,24 @@ def test_one_trial_in_the_house_writes_its_summary(tmp_path):
     assert rec["seed"] == 3 and not rec["success"] and rec["stopped_by"] == "MissingSkillArtifact"
     assert json.loads((tmp_path / "t" / "trials.json").read_text())["summary"]["trials"] == 1
     assert "| task | 0/1 |" in (tmp_path / "t" / "TRIALS.md").read_text()
+    # notebooks/long_horizon.ipynb reads such a trials file (headless, against this one trial).
+    import nbformat
+    from nbclient import NotebookClient
+
+    results = tmp_path / "results"
+    results.mkdir()
+    (results / "long_horizon_trash.json").write_text((tmp_path / "t" / "trials.json").read_text())
+    nb = nbformat.read(REPO_ROOT / "notebooks" / "long_horizon.ipynb", as_version=4)
+    import os
+
+    os.environ["LONG_HORIZON_RESULTS"] = str(results)
+    try:
+        NotebookClient(nb, timeout=300, kernel_name="python3",
+                       resources={"metadata": {"path": str(REPO_ROOT)}}).execute()  # fmt: skip
+    finally:
+        del os.environ["LONG_HORIZON_RESULTS"]
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
+    assert not [o for o in outputs if o.output_type == "error"]
+    tables = [o["data"]["text/markdown"] for o in outputs if "text/markdown" in o.get("data", {})]
+    assert len(tables) == 3 and "| trash | clean the trash in the hallway | " in tables[0]
+    assert "a skill has no artifact" in tables[1]

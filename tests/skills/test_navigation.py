@@ -99,7 +99,9 @@ def test_pd_twist_points_at_goal_and_clips():
     # Goal far behind: turn at full rate on a tight arc (the forward creep only, while facing
     # away); near behind: turn in place.
     tw, _ = pd_twist(cfg, Pose2D(0, 0, 0), Pose2D(-2.0, 0.1), align=False, prev_error=None, dt=0.02)
-    assert tw[0] == pytest.approx(cfg.turn_speed) and abs(tw[2]) == pytest.approx(cfg.limits.yaw_rate[1])
+    assert tw[0] == pytest.approx(cfg.turn_speed) and abs(tw[2]) == pytest.approx(
+        cfg.limits.yaw_rate[1]
+    )
     tw, _ = pd_twist(cfg, Pose2D(0, 0, 0), Pose2D(-0.5, 0.1), align=False, prev_error=None, dt=0.02)
     assert tw[0] == pytest.approx(0.0) and abs(tw[2]) == pytest.approx(cfg.limits.yaw_rate[1])
 

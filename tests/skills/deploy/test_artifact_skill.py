@@ -108,7 +108,9 @@ class _Ends:
         (0.012, 0.0, Status.FAILURE, "gripper not commanded closed"),
     ],
 )
-def test_a_grasps_end_signal_with_an_empty_hand_is_a_failure(artifacts, opening, gripper, status, reason):
+def test_a_grasps_end_signal_with_an_empty_hand_is_a_failure(
+    artifacts, opening, gripper, status, reason
+):
     from wbc.command import Command
 
     skill = learned_skill(PICK, artifacts)
@@ -136,7 +138,9 @@ def test_a_place_is_not_checked_for_a_held_object(artifacts):
     skill = ArtifactSkill(PLACE, artifacts / "skills" / PICK.name)
     skill.runner.step = _Ends(0.0)
     robot = FakeRobot()
-    out = skill.run(robot, SkillRequest(args={"object": "red cube", "receptacle": "bin"}, timeout_s=1.0))
+    out = skill.run(
+        robot, SkillRequest(args={"object": "red cube", "receptacle": "bin"}, timeout_s=1.0)
+    )
     assert out.status is Status.SUCCESS, out
 
 
