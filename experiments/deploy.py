@@ -40,6 +40,7 @@ from experiments.cli import Flat, parse
 from skills.deploy.world import SAFETY, WorldConfig, build_world
 
 log = logging.getLogger("deploy")
+HOUSE_TASK = "-"  # the instruction that stands for the house variant's own task sentence
 
 
 @dataclasses.dataclass(frozen=True)
@@ -47,7 +48,9 @@ class DeployConfig:
     """Options of one deployment (the house's own in `skills.deploy.world.WorldConfig`).
 
     Attributes:
-      instruction: the natural-language task.
+      instruction: the natural-language task; "-" is the house variant's own task sentence (per
+        seed, e.g. "move the green book from the bottom shelf to the middle shelf"; needs
+        `--task`), for trials over seeds whose objects differ.
       scene: the world (only "house" has a scene graph and per-step detectors).
       world: the house, its driver and WBC path, the recording (flags without prefix: `--driver`,
         `--artifacts`, `--task`, ...); an empty `--task` is "shelf" if the instruction mentions a
@@ -79,6 +82,11 @@ class DeployConfig:
     def __post_init__(self):
         if not self.instruction.strip():
             raise ValueError("the instruction is empty")
+        if self.instruction.strip() == HOUSE_TASK and not self.world.task:
+            raise ValueError(
+                f"the instruction {HOUSE_TASK!r} (the house's own task sentence) needs --task "
+                "trash|shelf"
+            )
         if self.scene != "house":
             raise ValueError(
                 f"--scene must be 'house' (the world with a scene graph), got {self.scene!r}"
@@ -179,6 +187,8 @@ def run(cfg: DeployConfig) -> dict[str, Any]:
     console = Console(width=None if sys.stdout.isatty() else 140)  # logs keep whole rows
     try:
         world = build_world(cfg.house, out)
+        if cfg.instruction.strip() == HOUSE_TASK:
+            cfg = dataclasses.replace(cfg, instruction=world.variant.task_text)
         log.info(
             "run %s: %r, house task %s, driver %s",
             out,

@@ -101,10 +101,16 @@ def stage_table(results: Mapping[str, Mapping[str, Any]]) -> str:
             f"{paper[k]}/{PAPER_TRIALS}" if k in paper else "–" for k in ("WildLMa", "ACT")
         )
         lines.append(
-            f"| {task} | {trials['instruction']} | " + " | ".join(f"{k}/{n}" for k in reached)
+            f"| {task} | {_instruction(trials)} | " + " | ".join(f"{k}/{n}" for k in reached)
             + f" | {_rate(wins, n)} | {wildlma} | {act} |"
         )  # fmt: skip
     return "\n".join(lines)
+
+
+def _instruction(trials: Mapping[str, Any]) -> str:
+    """The trials' instruction ("-": each house seed's own task sentence, deploy.py's HOUSE_TASK)."""
+    text = trials["instruction"]
+    return "each house seed's own task sentence" if text.strip() == "-" else text
 
 
 def stop_cause(record: Mapping[str, Any]) -> str:

@@ -15,6 +15,10 @@ def test_cli_defaults_and_checks():
     assert (cfg.world.driver, cfg.house.task, cfg.world.wbc) == ("stub", "trash", "auto")
     assert deploy.parse_args(["put the book on the top shelf"]).house.task == "shelf"
     assert deploy.parse_args([HALLWAY, "--task", "shelf"]).house.task == "shelf"
+    # "-": each house seed's own task sentence, which needs the task named.
+    assert deploy.parse_args(["-", "--task", "shelf"]).house.task == "shelf"
+    with pytest.raises(ValueError, match="needs --task"):
+        deploy.parse_args(["-"])
     assert (cfg.world.artifacts / "wbc").is_dir()  # the shipped checkpoints, from any folder
     for bad in (["--driver", "udp"], ["--scene", "kitchen"], ["--wbc", "x"], ["--task", "door"]):
         with pytest.raises(ValueError):
