@@ -165,7 +165,6 @@ class ArtifactSkill:
                 robot.step()
         return outcome(Status.TIMEOUT, f"no end signal within {timeout:.1f} s")
 
-
     def _get_ready(self, robot: RobotInterface) -> None:
         """Bring the hand back to `ready_command` (see the class docstring), if it is away."""
         ready, last = self.ready_command, robot.last_command

@@ -120,7 +120,9 @@ def test_deploy_step_jits_vmaps_and_exports(env, loaded):
     robots = RobotState(
         qpos=jnp.broadcast_to(qpos0, (n, qpos0.shape[0])), qvel=jnp.zeros((n, env.mj_model.nv))
     )
-    state = env.reset(jax.random.PRNGKey(0))
+    # Jitted: op-by-op MJX reset takes minutes on a CPU; the module's other tests compiled the
+    # same program, which the session's compilation cache then serves.
+    state = jax.jit(env.reset)(jax.random.PRNGKey(0))
     command = jax.tree.map(lambda x: jnp.broadcast_to(x, (n, *x.shape)), state.info.command)
     ctrl = jax.vmap(lambda q: initial_controller_state(env.cfg, q))(
         robots.qpos[:, env.idx.arm_qpos]
