@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from envs import robot
 from skills.interface import (
     Effect,
     Precondition,
@@ -31,9 +32,10 @@ from skills.interface import (
 )
 
 MANIFEST = "manifest.json"
-# Per-finger opening [m] below which a closed hand holds nothing: the thinnest object of the
-# grasp pools is 20 mm across (a wrapper, a marker 28 mm), so a held one keeps each finger >= 10 mm
-# open less the contacts' penetration; a hand closed on nothing reaches ~0.
+# How far [m] each finger must stop short of its commanded opening for the hand to hold something:
+# the thinnest object of the grasp pools is 20 mm across (a wrapper; a marker 28 mm), so a held one
+# keeps each finger >= 10 mm open less the contacts' penetration; a hand closing on nothing reaches
+# its target (the policy's gripper command is continuous: 0.7 targets 12 mm, not 0).
 MIN_HELD_OPENING = 0.004
 READY_TOL = 0.03  # [m] the hand counts as at the skill's start pose within this
 
@@ -87,7 +89,8 @@ class ArtifactSkill:
     The end signal of a grasping skill (`Effect.GRASP`) is checked against the gripper, as the
     paper's robot checks it sees the object in its hand: a hand closed on nothing (each finger
     within `min_held_opening` of closed, from the robot's own state, not the simulator's) is a
-    FAILURE, so the executor retries or replans instead of carrying nothing to the bin.
+    FAILURE, so the executor retries or replans instead of carrying nothing to the bin. The hand
+    is read after `settle_s` more of the last command, once the fingers have stopped closing.
 
     A skill that starts with an empty hand first returns the hand to `ready_command` (the pose
     the deployment started in, which is where every demonstration started: set by the caller
@@ -103,6 +106,7 @@ class ArtifactSkill:
         timeout_s: float = 60.0,
         min_held_opening: float = MIN_HELD_OPENING,
         ready_s: float = 1.5,
+        settle_s: float = 0.4,
     ):
         import runtime
         from runtime.skill import ArtifactSkill as Runner
@@ -111,6 +115,7 @@ class ArtifactSkill:
         self.min_held_opening = float(min_held_opening)
         self.ready_command: Any = None  # a wbc.command.Command, set after stand-up
         self.ready_s = float(ready_s)
+        self.settle_s = float(settle_s)
         self.artifact = runtime.load(path)  # a bad artifact fails here, naming file and field
         try:
             self.runner = Runner(self.artifact)
@@ -153,11 +158,12 @@ class ArtifactSkill:
             if not (np.all(np.isfinite(action)) and np.isfinite(last_p)):
                 return outcome(Status.FAILURE, "skill artifact returned a non-finite action")
             if stop:
-                empty = self._empty_hand(obs["state"], robot.last_command)
+                state = self._settled_state(robot) if Effect.GRASP in self._spec.effects else None
+                empty = self._empty_hand(state, robot.last_command)
                 if empty:
                     return outcome(Status.FAILURE, f"end signal {empty}")
-                if Effect.GRASP in self._spec.effects:
-                    opening = float(obs["state"].gripper_pos) * 1000
+                if state is not None:
+                    opening = float(state.gripper_pos) * 1000
                     return outcome(Status.SUCCESS, f"end signal, holding ({opening:.1f} mm open)")
                 return outcome(Status.SUCCESS, "end signal")
             robot.send(action_to_command(action, limits))
@@ -181,19 +187,32 @@ class ArtifactSkill:
             robot.send(command)
             robot.step()
 
+    def _settled_state(self, robot: RobotInterface) -> Any:
+        """The robot state after holding the last command for `settle_s`: the end signal may
+        come while the fingers are still closing (an end head that fires at the grasp pose), and
+        the opening they pass through is not what they hold."""
+        last = robot.last_command
+        for _ in range(int(round(self.settle_s / robot.control_dt))):
+            if last is not None:
+                robot.send(last)
+            robot.step()
+        return robot.observe()["state"]
+
     def _empty_hand(self, state: Any, command: Any) -> str:
         """Why a grasp's end signal came with nothing held ("" when something is, or the skill
-        does not grasp)."""
+        does not grasp): the fingers reached their commanded opening (less than
+        `min_held_opening` short of it), so nothing stopped them."""
         if Effect.GRASP not in self._spec.effects:
             return ""
         if command is None or float(command.gripper) < 0.5:
             return "with the gripper not commanded closed"
+        target = robot.GRIPPER_OPEN * (1.0 - min(float(command.gripper), 1.0))
         opening = float(state.gripper_pos)
-        if opening >= self.min_held_opening:
+        if opening >= target + self.min_held_opening:
             return ""
         return (
-            f"with nothing in the gripper (finger opening {opening * 1000:.1f} mm < "
-            f"{self.min_held_opening * 1000:.1f} mm)"
+            f"with nothing in the gripper (finger opening {opening * 1000:.1f} mm, commanded "
+            f"{target * 1000:.1f} mm: less than {self.min_held_opening * 1000:.1f} mm short)"
         )
 
 

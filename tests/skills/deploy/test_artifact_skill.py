@@ -103,8 +103,16 @@ class _Ends:
 @pytest.mark.parametrize(
     "opening, gripper, status, reason",
     [
-        (0.0005, 1.0, Status.FAILURE, "nothing in the gripper (finger opening 0.5 mm < 4.0 mm)"),
+        (
+            0.0005,
+            1.0,
+            Status.FAILURE,
+            "nothing in the gripper (finger opening 0.5 mm, commanded 0.0 mm",
+        ),
         (0.012, 1.0, Status.SUCCESS, "end signal, holding (12.0 mm open)"),
+        # A gripper command of 0.7 targets 12 mm: fingers there are not blocked by anything.
+        (0.012, 0.7, Status.FAILURE, "finger opening 12.0 mm, commanded 12.0 mm"),
+        (0.018, 0.7, Status.SUCCESS, "end signal, holding (18.0 mm open)"),
         (0.012, 0.0, Status.FAILURE, "gripper not commanded closed"),
     ],
 )
@@ -159,8 +167,10 @@ def test_a_skill_that_starts_empty_handed_first_returns_the_hand_to_its_start_po
     lifted = Command.from_array(_Ends(1.0)(None, None)[0])  # the hand closed, elsewhere
     robot.send(dataclasses.replace(lifted, ee_pos=np.array([0.6, 0.0, -0.2], np.float32)))
     skill.run(robot, SkillRequest(args={"object": "red cube"}, timeout_s=1.0))
-    moves = robot.sent[1:]
-    assert len(moves) == round(skill.ready_s / robot.control_dt) == robot.ticks
+    n_ready = round(skill.ready_s / robot.control_dt)
+    n_settle = round(skill.settle_s / robot.control_dt)  # the grasp's end is read after these
+    moves = robot.sent[1 : 1 + n_ready]
+    assert robot.ticks == n_ready + n_settle and len(robot.sent) == 1 + n_ready + n_settle
     for c in moves:
         np.testing.assert_array_equal(c.ee_pos, ready.ee_pos)
         assert float(c.gripper) == 0.0 and not np.any(c.base_twist)
@@ -168,4 +178,4 @@ def test_a_skill_that_starts_empty_handed_first_returns_the_hand_to_its_start_po
     robot = FakeRobot()
     robot.send(ready)
     skill.run(robot, SkillRequest(args={"object": "red cube"}, timeout_s=1.0))
-    assert robot.ticks == 0
+    assert robot.ticks == n_settle  # no move first
