@@ -94,6 +94,8 @@ def stage_table(results: Mapping[str, Mapping[str, Any]]) -> str:
     for task, trials in results.items():
         records = trials["records"]
         n = len(records)
+        # A stage the task does not have (the shelf has no carry) is "–", not a 0.
+        has = [any(s in r["stages"] for r in records) for s in STAGES]
         reached = [sum(bool(r["stages"].get(s)) for r in records) for s in STAGES]
         wins = sum(bool(r["success"]) for r in records)
         paper = PAPER_TASK_SUCCESS.get(task, {})
@@ -101,7 +103,7 @@ def stage_table(results: Mapping[str, Mapping[str, Any]]) -> str:
             f"{paper[k]}/{PAPER_TRIALS}" if k in paper else "–" for k in ("WildLMa", "ACT")
         )
         lines.append(
-            f"| {task} | {_instruction(trials)} | " + " | ".join(f"{k}/{n}" for k in reached)
+            f"| {task} | {_instruction(trials)} | " + " | ".join(f"{k}/{n}" if h else "–" for k, h in zip(reached, has, strict=True))
             + f" | {_rate(wins, n)} | {wildlma} | {act} |"
         )  # fmt: skip
     return "\n".join(lines)

@@ -63,6 +63,14 @@ def test_tables_count_stages_causes_and_calls(tmp_path):
     assert line.startswith("trash: 1/4") and "is below the paper's WildLMa 7/10" in line
 
 
+def test_a_stage_the_task_does_not_have_is_a_dash(tmp_path):
+    shelf = [
+        {**r, "stages": {k: v for k, v in r["stages"].items() if k != "carry"}} for r in RECORDS
+    ]
+    results = load_results(_write(tmp_path, "shelf", shelf))
+    assert "| 4/4 | 1/4 | – | 1/4 | 1/4 (0.05–0.70) | 3/10 | 0/10 |" in stage_table(results)
+
+
 def test_a_file_that_is_not_a_trials_file_is_named(tmp_path):
     bad = tmp_path / "long_horizon_trash.json"
     bad.write_text(json.dumps({"instruction": "x", "summary": {}}))
