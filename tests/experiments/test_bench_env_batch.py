@@ -19,12 +19,43 @@ ROOT = Path(__file__).resolve().parents[2]
 # A healthy run compiles and steps in minutes on the 2-core machines even when shared; a deadlock
 # never finishes.
 TIMEOUT_S = 480
+# The deadlock parks every thread (0 % CPU): a child whose CPU time stops growing for this long
+# is reported at once instead of at TIMEOUT_S (the compile keeps a core busy all along).
+IDLE_S = 60.0
 
 
 # Reproduced on 2026-12-18 (2-core machine, jax 0.10.2, idle at the time): the child sat at 0 % CPU
 # in `block_until_ready` (absl futex wait in jax::AwaitBuffersReady) after its compile, so the
 # defect is real and unfixed (docs/notes/cpu-deadlock.md); the test records it without failing
 # the suite until the fix lands, and passes (XPASS) where the step finishes.
+def _cpu_seconds(pid: int) -> float | None:
+    """User + system CPU time [s] of a process (all its threads), or None off Linux."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _wait(child: subprocess.Popen) -> str:
+    """Wait for `child`; "" when it exited, else why it was given up on."""
+    import time
+
+    start = last_busy = time.monotonic()
+    last_cpu = -1.0
+    while child.poll() is None:
+        now = time.monotonic()
+        if now - start > TIMEOUT_S:
+            return f"did not finish in {TIMEOUT_S} s"
+        cpu = _cpu_seconds(child.pid)
+        if cpu is not None and cpu > last_cpu + 0.5:
+            last_cpu, last_busy = cpu, now
+        elif cpu is not None and now - last_busy > IDLE_S:
+            return f"used no CPU for {IDLE_S:.0f} s after {now - start:.0f} s (all threads parked)"
+        time.sleep(2.0)
+    return ""
+
+
 @pytest.mark.xfail(
     reason="issue 27: the >= 128-env CPU env step can deadlock on jax 0.10.2", strict=False
 )
@@ -33,14 +64,14 @@ def test_full_env_step_runs_at_128_envs_on_cpu(tmp_path):
     cmd = [sys.executable, str(ROOT / "experiments" / "bench_env.py"), "--num-envs", "128",
            "--steps", "1", "--repeats", "1", "--out", str(out)]  # fmt: skip
     env = dict(os.environ, PYTHONPATH=str(ROOT), JAX_PLATFORMS="cpu")
-    try:
-        proc = subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True,
-                              timeout=TIMEOUT_S)  # fmt: skip
-    except subprocess.TimeoutExpired:
-        raise AssertionError(
-            f"128-env CPU env step did not finish in {TIMEOUT_S} s (the CPU deadlock?)"
-        ) from None
-    assert proc.returncode == 0, proc.stderr[-2000:]
+    log = tmp_path / "child.log"  # a file, not a pipe: a full pipe would stall the child
+    with log.open("w") as sink, subprocess.Popen(cmd, env=env, cwd=ROOT, stdout=sink,
+                                                 stderr=subprocess.STDOUT) as child:  # fmt: skip
+        why = _wait(child)
+        if why:
+            child.kill()
+            raise AssertionError(f"128-env CPU env step {why} (the CPU deadlock?)")
+    assert child.returncode == 0, log.read_text()[-2000:]
     (row,) = [json.loads(line) for line in out.read_text().splitlines()]
     assert row["num_envs"] == 128 and row["backend"] == "cpu" and row["finite"]
     assert row["env_steps_per_s"] > 0
