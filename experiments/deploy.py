@@ -243,7 +243,7 @@ def run(cfg: DeployConfig) -> dict[str, Any]:
             reason = "every call reported success; this scene has no detector to confirm the task"
         elif plan_completed and not task_done:
             reason = (
-                f"every call reported success, but the {detectors['stages'][-1]!r} detector never "
+                f"every call reported success, but the {stages[-1]!r} detector never "
                 "saw the task done"
             )
         log.info("%s: %s", "success" if success else "stopped", reason or "all calls succeeded")

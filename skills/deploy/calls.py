@@ -19,7 +19,6 @@ from typing import Any
 
 import numpy as np
 
-from envs import robot
 from skills.interface import (
     Effect,
     Precondition,
@@ -88,8 +87,8 @@ class ArtifactSkill:
 
     The end signal of a grasping skill (`Effect.GRASP`) is checked against the gripper, as the
     paper's robot checks it sees the object in its hand: a hand closed on nothing (each finger
-    within `min_held_opening` of closed, from the robot's own state, not the simulator's) is a
-    FAILURE, so the executor retries or replans instead of carrying nothing to the bin. The hand
+    less than `min_held_opening` short of its commanded opening, from the robot's own state, not
+    the simulator's) is a FAILURE, so the executor retries or replans instead of carrying nothing to the bin. The hand
     is read after `settle_s` more of the last command, once the fingers have stopped closing.
 
     A skill that starts with an empty hand first returns the hand to `ready_command` (the pose
@@ -158,14 +157,14 @@ class ArtifactSkill:
             if not (np.all(np.isfinite(action)) and np.isfinite(last_p)):
                 return outcome(Status.FAILURE, "skill artifact returned a non-finite action")
             if stop:
-                state = self._settled_state(robot) if Effect.GRASP in self._spec.effects else None
+                if Effect.GRASP not in self._spec.effects:
+                    return outcome(Status.SUCCESS, "end signal")
+                state = self._settled_state(robot)
                 empty = self._empty_hand(state, robot.last_command)
                 if empty:
                     return outcome(Status.FAILURE, f"end signal {empty}")
-                if state is not None:
-                    opening = float(state.gripper_pos) * 1000
-                    return outcome(Status.SUCCESS, f"end signal, holding ({opening:.1f} mm open)")
-                return outcome(Status.SUCCESS, "end signal")
+                opening = float(state.gripper_pos) * 1000
+                return outcome(Status.SUCCESS, f"end signal, holding ({opening:.1f} mm open)")
             robot.send(action_to_command(action, limits))
             for _ in range(hold):
                 robot.step()
@@ -199,14 +198,14 @@ class ArtifactSkill:
         return robot.observe()["state"]
 
     def _empty_hand(self, state: Any, command: Any) -> str:
-        """Why a grasp's end signal came with nothing held ("" when something is, or the skill
-        does not grasp): the fingers reached their commanded opening (less than
-        `min_held_opening` short of it), so nothing stopped them."""
-        if Effect.GRASP not in self._spec.effects:
-            return ""
+        """Why a grasp's end signal came with nothing held ("" when something is): the fingers
+        reached their commanded opening (less than `min_held_opening` short of it), so nothing
+        stopped them."""
+        from wbc.controller import gripper_target  # the WBC's own command -> finger target map
+
         if command is None or float(command.gripper) < 0.5:
             return "with the gripper not commanded closed"
-        target = robot.GRIPPER_OPEN * (1.0 - min(float(command.gripper), 1.0))
+        target = gripper_target(command)
         opening = float(state.gripper_pos)
         if opening >= target + self.min_held_opening:
             return ""
