@@ -65,6 +65,9 @@ class CollectConfig:
       only_success: do not write failed episodes.
       sheet_episodes: episodes shown in the contact sheet.
       progress: show a progress bar.
+      max_minutes: start no episode after this many minutes (None: run all `episodes`); the
+        summary's `episodes_run` counts the episodes started, so parallel workers on a machine
+        with a time limit each end with a complete summary.
       control: the low-level controller; its arm residual gain defaults to
         `DEMO_ARM_RESIDUAL_GAIN` (the IK arm alone, under the policy's legs).
     """
@@ -79,6 +82,7 @@ class CollectConfig:
     only_success: bool = False
     sheet_episodes: int = 4
     progress: bool = True
+    max_minutes: float | None = None
     control: Annotated[ControllerArgs, Flat] = ControllerArgs()
 
     def __post_init__(self):
@@ -88,6 +92,8 @@ class CollectConfig:
             raise ValueError(f"split must be 'id' or 'ood', got {self.split!r}")
         if self.episodes < 1:
             raise ValueError(f"episodes must be >= 1, got {self.episodes}")
+        if self.max_minutes is not None and self.max_minutes <= 0:
+            raise ValueError(f"max_minutes must be > 0, got {self.max_minutes}")
         if self.image_size < 16:
             raise ValueError(f"image_size must be >= 16, got {self.image_size}")
 
@@ -131,11 +137,16 @@ def collect(cfg: CollectConfig) -> dict:
     written: list[Path] = []
     n_success, n_frames, retries = 0, 0, 0
     t0 = time.perf_counter()
+    deadline = None if cfg.max_minutes is None else t0 + 60.0 * cfg.max_minutes
+    n_run = 0
     columns = (TextColumn(f"{cfg.task} {cfg.split}"), BarColumn(), MofNCompleteColumn(),
                TextColumn("success {task.fields[rate]}"), TimeRemainingColumn())  # fmt: skip
     with Progress(*columns, disable=not cfg.progress) as bar:
         job = bar.add_task("collect", total=cfg.episodes, rate="-")
         for i in range(cfg.episodes):
+            if deadline is not None and time.perf_counter() >= deadline:
+                break
+            n_run = i + 1
             seed = cfg.seed + i
             variant = scene.sample(seed, cfg.split)
             model, data = scene.build(variant)
@@ -174,9 +185,9 @@ def collect(cfg: CollectConfig) -> dict:
         "split": cfg.split,
         "controller": cfg.control.controller,
         "arm_residual_gain": gain,
-        "episodes_run": cfg.episodes,
+        "episodes_run": n_run,
         "episodes_written": len(written),
-        "expert_success_rate": round(n_success / cfg.episodes, 3),
+        "expert_success_rate": round(n_success / max(n_run, 1), 3),
         "expert_successes": n_success,
         "retries": retries,
         "frames": n_frames,

@@ -40,7 +40,8 @@ PY
 }
 rm -rf .whl_clip && mkdir -p .whl_clip
 download .whl_clip mujoco==3.17.0 tyro docstring_parser typeguard shtab tensorboardx PyOpenGL==3.1.9
-trim .whl_clip/mujoco-*.whl '^mujoco/experimental/' '^mujoco/include/' '^mujoco/testdata/' '_test\.py$'
+trim .whl_clip/mujoco-*.whl '^mujoco/experimental/' '^mujoco/include/' '^mujoco/testdata/' '_test\.py$' \
+  '^mujoco/_render_filament' '^mujoco/mjrf\.py$' '^mujoco/_simulate' '^mujoco/viewer\.py$'
 trim .whl_clip/[Pp]y[Oo]pen[Gg][Ll]-*.whl '^OpenGL/DLLS/' '^OpenGL/WGL/' '^OpenGL/raw/WGL/' \
   '^OpenGL/GLES[123]/' '^OpenGL/raw/GLES[123]/'
 rm -rf .gl && mkdir -p .gl

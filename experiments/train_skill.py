@@ -302,7 +302,8 @@ def _resolve_resume(cfg: TrainSkillConfig) -> tuple[TrainSkillConfig, Path]:
         saved,
         resume=run_dir,
         quiet=cfg.quiet,
-        train=dataclasses.replace(saved.train, steps=steps),
+        # the wall budget belongs to this invocation, not to the run
+        train=dataclasses.replace(saved.train, steps=steps, max_minutes=cfg.train.max_minutes),
     )
     return saved, run_dir
 
@@ -377,6 +378,8 @@ def main(cfg: TrainSkillConfig) -> dict[str, Any]:
 
 def _summary(run_dir: Path, cfg: TrainSkillConfig, n_params: int, skipped, rows) -> dict[str, Any]:
     summary = {"run_dir": str(run_dir), "steps": cfg.train.steps, "params": int(n_params)}
+    if rows:  # fewer than `steps` when `--train.max-minutes` ran out
+        summary["steps_done"] = int(rows[-1]["step"])
     summary["skipped"] = [{"path": path, "reason": why} for path, why in skipped]
     if rows:
         summary["first"] = rows[0]

@@ -56,6 +56,9 @@ class TrainConfig:
         this (sampled batches are then gathered on device); otherwise gather on the host.
       devices: data parallel over the first n devices (`skills.act.placement`: state and
         feature cache replicated, each batch split; `batch_size` must divide by n).
+      max_minutes: wall-clock budget of the training loop (None: none). When it runs out, the
+        step reached is logged, validated and checkpointed and training stops there, so a run
+        under a device call's time limit ends with a usable checkpoint instead of being killed.
     """
 
     steps: int = 100_000
@@ -74,6 +77,7 @@ class TrainConfig:
     min_std: float = 1e-2
     device_features_max_gb: float = 8.0
     devices: int = 1
+    max_minutes: float | None = None
 
     def __post_init__(self):
         for name in (
@@ -92,6 +96,8 @@ class TrainConfig:
             raise ValueError(
                 "TrainConfig: need lr > 0, weight_decay >= 0, grad_clip > 0, warmup >= 0"
             )
+        if self.max_minutes is not None and self.max_minutes <= 0:
+            raise ValueError(f"TrainConfig.max_minutes must be > 0, got {self.max_minutes}")
         if not 0.0 <= self.val_fraction < 1.0:
             raise ValueError(f"TrainConfig.val_fraction must be in [0, 1), got {self.val_fraction}")
 
@@ -274,6 +280,7 @@ def fit(
 
     pending: list[Metrics] = []
     t_last, n_last = time.time(), start_step
+    deadline = None if cfg.max_minutes is None else t_last + 60.0 * cfg.max_minutes
     progress = Progress(
         TextColumn("[bold]skill"),
         BarColumn(),
@@ -299,15 +306,16 @@ def fit(
                 state, metrics = train_step(state, frames, idx, pad, key)
                 pending.append(metrics)
                 done = step + 1
+                last = done == cfg.steps or (deadline is not None and time.time() >= deadline)
                 row: dict[str, float] = {}
-                if done % cfg.log_every == 0 or done == cfg.steps:
+                if done % cfg.log_every == 0 or last:
                     host = jax.device_get(pending)
                     row.update({key_: float(np.mean([m[key_] for m in host])) for key_ in host[0]})
                     now = time.time()
                     row["train/samples_per_s"] = (done - n_last) * cfg.batch_size / (now - t_last)
                     t_last, n_last = now, done
                     pending = []
-                if done % cfg.val_every == 0 or done == cfg.steps:
+                if done % cfg.val_every == 0 or last:
                     row.update(validate(state.params))
                 if row:
                     logger.log(done, row)
@@ -316,9 +324,11 @@ def fit(
                     if "val/l1" in row:
                         info += f" val/l1 {row['val/l1']:.4f}"
                     progress.update(task, info=info)
-                if done % cfg.ckpt_every == 0 or done == cfg.steps:
+                if done % cfg.ckpt_every == 0 or last:
                     writer.save(done, state.params, state.opt_state)
                 progress.update(task, completed=done)
+                if last:
+                    break
     finally:
         writer.close()
         logger.close()

@@ -174,6 +174,7 @@ def fit_e2e(
 
     pending: list[Metrics] = []
     t_last, n_last = time.time(), start_step
+    deadline = None if cfg.max_minutes is None else t_last + 60.0 * cfg.max_minutes
     try:
         if start_step == 0:  # the untrained policy's validation, the baseline of the curve
             record(0, validate(state.params))
@@ -184,19 +185,20 @@ def fit_e2e(
             state, metrics = step_fn(state, frames, idx, pad, jax.random.fold_in(base_key, step))
             pending.append(metrics)
             done = step + 1
+            last = done == cfg.steps or (deadline is not None and time.time() >= deadline)
             row: dict[str, float] = {}
-            if done % cfg.log_every == 0 or done == cfg.steps:
+            if done % cfg.log_every == 0 or last:
                 host = jax.device_get(pending)
                 row = {name: float(np.mean([m[name] for m in host])) for name in host[0]}
                 now = time.time()
                 row["train/step_s"] = (now - t_last) / (done - n_last)
                 row["train/samples_per_s"] = cfg.batch_size / row["train/step_s"]
                 t_last, n_last, pending = now, done, []
-            if done % cfg.val_every == 0 or done == cfg.steps:
+            if done % cfg.val_every == 0 or last:
                 row.update(validate(state.params))
             if row:
                 record(done, row)
-            if done % cfg.ckpt_every == 0 or done == cfg.steps:
+            if done % cfg.ckpt_every == 0 or last:
                 enc = jax.device_get(state.params["backbone"])
                 writer.save(
                     done,
@@ -205,6 +207,8 @@ def fit_e2e(
                     backbone_params=enc,
                     meta=backbone_meta(meta, enc),
                 )
+            if last:
+                break
     finally:
         writer.close()
         logger.close()

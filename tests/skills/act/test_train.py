@@ -183,6 +183,23 @@ def test_resume(smoke_run, tmp_path, train_skill):
         train_skill.main(dataclasses.replace(cfg, resume=tmp_path / "empty"))
 
 
+def test_wall_budget_stops_with_a_checkpoint(smoke_run, tmp_path, train_skill):
+    """`--train.max-minutes`: the step reached when the budget runs out is validated and
+    checkpointed, and the summary says how far it got."""
+    cfg, summary = smoke_run
+    run = tmp_path / "budget"
+    shutil.copytree(cfg.runs_dir / summary["run_dir"].split("/")[-1], run)
+    budget = dataclasses.replace(cfg.train, steps=cfg.train.steps + 100_000, max_minutes=1e-4)
+    out = train_skill.main(dataclasses.replace(cfg, resume=run, train=budget))
+    done = out["steps_done"]
+    assert cfg.train.steps < done < cfg.train.steps + 100_000
+    assert ckpt_lib.latest_step(run) == done
+    last = _rows(run)[-1]
+    assert last["step"] == done and "val/l1" in last and "train/loss" in last
+    with pytest.raises(ValueError, match="max_minutes must be > 0"):
+        TrainConfig(max_minutes=0.0)
+
+
 def test_split_and_texts():
     from skills.data.synthetic import make_synthetic_episode
 
