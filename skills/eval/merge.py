@@ -59,7 +59,7 @@ def merge_evals(docs: Sequence[dict[str, Any]], names: Sequence[str]) -> dict[st
     merged["splits"] = {
         s: summarize([episode_from_json(e) for e in r]) for s, r in merged["episodes"].items()
     }
-    for split, eps in merged["episodes"].items():  # today's verdicts, as resummarize writes them
+    for eps in merged["episodes"].values():  # today's verdicts, as resummarize writes them
         for row in eps:
             e = episode_from_json(row)
             row["end_reason"], row["success"] = e.end_reason, e.success
