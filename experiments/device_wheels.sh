@@ -41,13 +41,19 @@ PY
 rm -rf .whl_clip && mkdir -p .whl_clip
 download .whl_clip mujoco==3.17.0 tyro docstring_parser typeguard shtab tensorboardx PyOpenGL==3.1.9
 trim .whl_clip/mujoco-*.whl '^mujoco/experimental/' '^mujoco/include/' '^mujoco/testdata/' '_test\.py$' \
-  '^mujoco/_render_filament' '^mujoco/mjrf\.py$' '^mujoco/_simulate' '^mujoco/viewer\.py$'
+  '^mujoco/_render_filament' '^mujoco/mjrf\.py$' '^mujoco/_simulate' '^mujoco/viewer\.py$' \
+  '^mujoco/plugin/' '^mujoco/_rollout' '^mujoco/rollout\.py$' '^mujoco/_batch' '^mujoco/batch\.py$'
+# The WBC controller's kinematics run in MJX (collection and evaluation need it too): mjx without
+# its test models, integration tests and codegen, and trimesh (imported by mjx's mesh module).
+download .whl_clip mujoco-mjx==3.17.0 trimesh
+trim .whl_clip/mujoco_mjx-*.whl '^mujoco/mjx/test_data/' '^mujoco/mjx/integration_test/' \
+  '_test\.py$' '^mujoco/mjx/codegen/'
 trim .whl_clip/[Pp]y[Oo]pen[Gg][Ll]-*.whl '^OpenGL/DLLS/' '^OpenGL/WGL/' '^OpenGL/raw/WGL/' \
   '^OpenGL/GLES[123]/' '^OpenGL/raw/GLES[123]/'
 rm -rf .gl && mkdir -p .gl
 (cd .gl && apt-get download -qq libvulkan1 libegl1 libglvnd0 libopengl0 libgl1 libglx0 libgles2)
 if [ "${WITH_MJX:-0}" = 1 ]; then
   rm -rf .whl && mkdir -p .whl && cp .whl_clip/*.whl .whl/
-  download .whl mujoco-mjx==3.17.0 brax==0.14.2 jaxopt ml-collections trimesh mediapy
+  download .whl brax==0.14.2 jaxopt ml-collections mediapy
 fi
 du -sh .whl_clip .gl ${WITH_MJX:+.whl} 2>/dev/null

@@ -62,7 +62,7 @@ if has collect; then
   done
   sleep 60  # fail fast: workers that died at start (no EGL, a bad wheel) end the call here
   if ! pgrep -f collect_demos.py >/dev/null && ! ls "$WORK"/*/parts/*/summary.json >/dev/null 2>&1; then
-    tail -20 "$WORK"/*/parts/collect_0.log
+    tail -n 20 "$WORK"/*/parts/collect_0.log
     echo '{"phase": "collect", "error": "every collection worker exited in its first minute"}' |
       tee "$OUT/summary.json"
     exit 1
