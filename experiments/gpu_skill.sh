@@ -101,7 +101,7 @@ fi
 if has train; then
   t=$(date +%s)
   read -r -a runs <<<"$RUNS"
-  frac=$(python3 -c "print(round(0.9 / ${#runs[@]}, 2))")
+  frac=${TRAIN_MEM_FRACTION:-$(python3 -c "print(round(0.9 / ${#runs[@]}, 2))")}
   pids=()
   for spec in "${runs[@]}"; do
     IFS=: read -r task name preset <<<"$spec"
@@ -147,7 +147,7 @@ if has eval; then
         n=$((EVAL_EPISODES - s * per < per ? EVAL_EPISODES - s * per : per))
         [ "$n" -gt 0 ] || continue
         vids=0 sheet=0
-        [ "$s" = 0 ] && vids=1 sheet=4
+        [ "$s" = 0 ] && vids=${EVAL_VIDEOS:-1} sheet=4  # EVAL_VIDEOS=0 where imageio lacks ffmpeg
         XLA_PYTHON_CLIENT_PREALLOCATE=false timeout "$EVAL_S" python3 experiments/eval_skill.py \
           "$run" --split "$split" --episodes "$n" --seed $((100000 + s * per)) --videos "$vids" \
           --sheet-episodes "$sheet" --no-progress --out "$WORK/eval/$label/$split-$s" \
