@@ -48,6 +48,26 @@ def _flatten(tree: Any) -> tuple[dict[str, jax.Array], list[str]]:
     return flat, [jax.tree_util.keystr(p) for p, _ in leaves_with_path]
 
 
+def restore_target_here(item_dir: str | Path) -> Any:
+    """The abstract tree of a saved orbax item with every array on this process's default device.
+
+    Orbax restores arrays onto the sharding they were saved with; a checkpoint written on a CPU
+    machine (`cpu:0`) then fails to restore on a GPU machine ("Topology mismatch detected ...
+    Please provide a target tree with the desired topology"). Restoring into this target puts the
+    arrays on the default device wherever the checkpoint came from.
+    """
+    meta = ocp.StandardCheckpointer().metadata(Path(item_dir).absolute())
+    tree = meta.item_metadata.tree if hasattr(meta, "item_metadata") else meta
+    here = jax.sharding.SingleDeviceSharding(jax.devices()[0])
+
+    def leaf(x: Any) -> Any:
+        if hasattr(x, "shape") and hasattr(x, "dtype"):
+            return jax.ShapeDtypeStruct(tuple(x.shape), x.dtype, sharding=here)
+        return x
+
+    return jax.tree.map(leaf, tree)
+
+
 def write_config(run_dir: str | Path, config: dict[str, Any]) -> Path:
     """Write the run's config JSON (sorted keys) and return its path."""
     path = Path(run_dir) / CONFIG_FILE
@@ -244,9 +264,12 @@ def load_policy(run_dir: str | Path, step: int | None = None) -> PolicyCheckpoin
         step = manager.latest_step() if step is None else step
         if step is None:
             raise FileNotFoundError(f"no checkpoint in {directory}")
+        target = restore_target_here(directory / str(step) / "policy")
         out = manager.restore(
             step,
-            args=ocp.args.Composite(policy=ocp.args.StandardRestore(), meta=ocp.args.JsonRestore()),
+            args=ocp.args.Composite(
+                policy=ocp.args.StandardRestore(target), meta=ocp.args.JsonRestore()
+            ),
         )
     policy, meta = out["policy"], dict(out["meta"])
     params = jax.tree.map(np.asarray, policy["params"])

@@ -28,6 +28,7 @@ import orbax.checkpoint as ocp
 from skills.act.config import ACTConfig, ACTSpec
 from skills.data.normalize import NormStats
 from skills.types import Params
+from wbc.checkpoint import restore_target_here
 
 FORMAT = "wildlma-skill-act"
 VERSION = 1
@@ -192,11 +193,13 @@ def load_checkpoint(
     """
     meta, step = load_meta(path, step)
     mngr = _manager(checkpoint_dir(path).absolute(), create=False)
-    if target is None:
-        restore = ocp.args.StandardRestore()
-    else:
-        restore = ocp.args.StandardRestore(jax.tree.map(ocp.utils.to_shape_dtype_struct, target))
     try:
+        if target is None:  # on this machine's default device, whichever device saved it
+            item = checkpoint_dir(path).absolute() / str(step) / "state"
+            restore = ocp.args.StandardRestore(restore_target_here(item))
+        else:
+            abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, target)
+            restore = ocp.args.StandardRestore(abstract)
         state = mngr.restore(step, args=ocp.args.Composite(state=restore)).state
     except Exception as e:
         raise CheckpointError(
