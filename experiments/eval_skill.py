@@ -130,10 +130,12 @@ def evaluate(cfg: EvalSkillConfig) -> dict[str, Any]:
     from envs.render import CameraConfig, CameraRenderer
     from envs.scenes import SCENES, make_scene
     from skills.act.policy import SkillRunner, load_policy
-    from skills.eval.media import contact_sheet, write_video
+    from skills.eval.media import contact_sheet, require_video_writer, write_video
     from skills.eval.rollout import ClosedLoopConfig, run_closed_loop
     from skills.eval.stats import markdown_table, summarize
 
+    if cfg.videos:
+        require_video_writer("--videos")
     run = Path(cfg.run)
     facts = demo_facts(run)
     task = cfg.task or facts.task

@@ -35,6 +35,19 @@ def contact_sheet(
     return np.concatenate(out, axis=0)
 
 
+def require_video_writer(flag: str) -> None:
+    """Fail before a run rather than after it: without `imageio-ffmpeg` imageio falls back to
+    another plugin and the first mp4 fails ("TiffWriter.write() got an unexpected keyword
+    argument 'fps'"), which lost a whole evaluation shard on a GPU machine."""
+    try:
+        import imageio_ffmpeg  # noqa: F401
+    except ImportError:
+        raise RuntimeError(
+            f"{flag} writes mp4 videos, which needs the imageio-ffmpeg package "
+            f"(pip install imageio-ffmpeg); install it or pass {flag} 0"
+        ) from None
+
+
 def write_video(path: str | Path, frames: Mapping[str, np.ndarray], fps: float) -> Path:
     """An mp4 of the cameras side by side (H.264 through imageio's ffmpeg)."""
     import imageio.v2 as iio
