@@ -52,10 +52,14 @@ class RolloutConfig:
       settle_seconds: unrecorded stand-still before the operator starts (the robot lands on
         its feet, objects settle).
       tail_seconds: recorded time after the operator finishes (the end of the demo at rest).
-      stop_after_success: in scenes whose success latches (a press), end the demo
-        `tail_seconds` after the detector first fires, as a teleoperator stops recording once
-        the task is done: the end label (the demo's last frames) then marks the event, so a
-        skill trained on it signals the end at the press, not after the expert's withdrawal.
+      stop_after_success: end the demo `tail_seconds` after the task is done, as a
+        teleoperator stops recording then: in scenes whose success latches (a press) when the
+        detector first fires, in the others (an object lifted, a door open) once it has held
+        for `success_hold_seconds` without a break. The end label (the demo's last frames)
+        then marks the event, so a skill trained on it signals the end when the task is done,
+        not at the expert's withdrawal or at the time limit (ground grasps ran to the 12 s
+        limit, so their end frames were wherever the clock stopped).
+      success_hold_seconds: how long a non-latching detector must hold before the demo ends.
     """
 
     control_hz: float = 50.0
@@ -64,8 +68,11 @@ class RolloutConfig:
     settle_seconds: float = 0.5
     tail_seconds: float = 0.4
     stop_after_success: bool = True
+    success_hold_seconds: float = 0.5
 
     def __post_init__(self):
+        if self.success_hold_seconds < 0 or self.tail_seconds < 0:
+            raise ValueError("RolloutConfig success_hold_seconds and tail_seconds must be >= 0")
         # The rule a skill's actions are held by at deploy time: one recorded frame per action.
         try:
             hold_steps(self.record_hz, self.control_hz)
@@ -170,8 +177,9 @@ def run_episode(
     n_steps = int(round(max_s * cfg.control_hz))
     tail = int(round(cfg.tail_seconds * cfg.control_hz))
     diverged = False
-    fired = False  # a latching scene's detector has held
+    fired = False  # the task is done: a latching detector fired, another held long enough
     first_success_s: float | None = None
+    held_since: float | None = None  # a non-latching detector's current hold began then
     for step in range(n_steps):
         t = step / cfg.control_hz
         if step % cfg.record_every == 0:
@@ -190,19 +198,29 @@ def run_episode(
         if not np.all(np.isfinite(data.qpos)):
             diverged = True
             break
-        # The detector at recorded steps until it first holds (read-only: it reads positions).
-        # A latching scene has fired from then on.
-        if first_success_s is None and step % cfg.record_every == 0:
-            if scene.success(model, data, variant):
-                first_success_s = (step + 1) / cfg.control_hz
-        fired = scene.success_latches and first_success_s is not None
+        # The detector at recorded steps (read-only: it reads positions): until it first holds
+        # in a latching scene (fired from then on), every frame until the task is done in the
+        # others (a hold must last `success_hold_seconds`).
+        now = (step + 1) / cfg.control_hz
+        latches = scene.success_latches
+        if step % cfg.record_every == 0 and not fired and (first_success_s is None or not latches):
+            ok = scene.success(model, data, variant)
+            if ok and first_success_s is None:
+                first_success_s = now
+            if not latches:
+                held_since = (now if held_since is None else held_since) if ok else None
+        if latches:
+            fired = first_success_s is not None
+        elif held_since is not None and now - held_since >= cfg.success_hold_seconds - 1e-9:
+            fired = True
         if operator.finished or (fired and cfg.stop_after_success):
             tail -= 1
             if tail < 0:
                 break
-    success = (
-        not diverged and not solved_at_start and (fired or scene.success(model, data, variant))
-    )
+    # A latching scene succeeded when it fired; in the others the detector must hold at the end
+    # (an object dropped during the tail is a failure).
+    done = fired if scene.success_latches else False
+    success = not diverged and not solved_at_start and (done or scene.success(model, data, variant))
     command = np.stack(cmds) if cmds else np.zeros((0, COMMAND_SIZE), np.float32)
     return Rollout(
         qpos=np.stack(qpos).astype(np.float32),

@@ -52,8 +52,32 @@ def test_scripted_expert_grasps():
     v = scene.sample(0, "id")
     model, data = scene.build(v)
     expert = make_expert(scene, v, seed=0)
-    r = run_episode(scene, v, model, data, ctl.DecoupledController(), expert, None, RolloutConfig())
+    cfg = RolloutConfig(stop_after_success=False)  # the whole script, withdrawal included
+    r = run_episode(scene, v, model, data, ctl.DecoupledController(), expert, None, cfg)
     assert r.success and expert.finished
+
+
+def test_a_grasp_demo_ends_once_the_object_has_been_held():
+    """Non-latching scenes: the demo ends `tail_seconds` after the detector has held for
+    `success_hold_seconds`, with the object still lifted (the end label marks the grasp)."""
+    base = make_scene("tabletop_grasp")
+    v = base.sample(0, "id")
+    runs = {}
+    for stop in (True, False):
+        model, data = base.build(v)
+        expert = make_expert(base, v, seed=0)
+        cfg = RolloutConfig(stop_after_success=stop)
+        r = run_episode(base, v, model, data, ctl.DecoupledController(), expert, None, cfg)
+        runs[stop] = (r, base.success(model, data, v))
+    (short, held_at_end), (full, _) = runs[True], runs[False]
+    assert short.success and held_at_end and full.success
+    n = short.length
+    assert n < full.length
+    np.testing.assert_array_equal(short.qpos, full.qpos[:n])
+    window = cfg.success_hold_seconds + cfg.tail_seconds + 2 / cfg.record_hz
+    assert short.seconds - short.first_success_s <= window
+    with pytest.raises(ValueError, match="success_hold_seconds"):
+        RolloutConfig(success_hold_seconds=-1.0)
 
 
 class _Watched:
