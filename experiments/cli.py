@@ -154,9 +154,12 @@ class ControllerArgs:
       controller: "wbc" (the trained whole-body policy in `checkpoint`), "decoupled" (arm by DLS
         IK, legs standing: the arm-only baseline), "body_pose" (the paper's decoupled teleop
         baseline: an operator-set trunk height and pitch, then the IK arm; scripted experts
-        run through it set the body pose first, `wbc.teleop.experts.body_pose`) or
-        "module:Class" (any `LowLevelController`).
-      checkpoint: the WBC folder (a `train_wbc.py` run or the shipped `checkpoints/wbc`).
+        run through it set the body pose first, `wbc.teleop.experts.body_pose`), "artifact"
+        (the exported WBC step that deploy runs, `wbc.artifact_controller`: `checkpoint` is
+        an artifact folder exported at the demonstrations' gain) or "module:Class" (any
+        `LowLevelController`).
+      checkpoint: the WBC folder (a `train_wbc.py` run or the shipped `checkpoints/wbc`; with
+        `--controller artifact` an `experiments/export.py wbc` output).
       arm_residual_gain: scale of the WBC policy's arm residual on its IK arm prior (1: as
         trained); None: the script's default (`make`). `--controller wbc` only.
     """

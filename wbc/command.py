@@ -9,6 +9,7 @@ closure. Teleop, scripted experts, skills and the planner's navigation skill all
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 
 import jax
 import jax.numpy as jnp
@@ -86,4 +87,32 @@ def stand_still(ee_pos=(0.45, 0.0, 0.25), gripper: float = 0.0) -> Command:
         ee_pos=jnp.asarray(ee_pos, dtype=jnp.float32),
         ee_quat=jnp.array([1.0, 0.0, 0.0, 0.0]),
         gripper=jnp.asarray(gripper, dtype=jnp.float32),
+    )
+
+
+# The loop's high-level command entries (the WBC artifact's `command/<key>` inputs) by Command
+# field; "twist" is the entry the safety gate zeroes when commands go stale.
+COMMAND_KEYS = {
+    "base_twist": "twist",
+    "ee_pos": "ee_pos",
+    "ee_quat": "ee_quat",
+    "gripper": "gripper",
+}
+TWIST_KEY = COMMAND_KEYS["base_twist"]
+
+
+def command_inputs(command: Command) -> dict[str, np.ndarray]:
+    """A Command as the loop's high-level command mapping."""
+    return {
+        key: np.atleast_1d(np.asarray(getattr(command, field), np.float32))
+        for field, key in COMMAND_KEYS.items()
+    }
+
+
+def command_from_inputs(cmd: Mapping[str, np.ndarray]) -> Command:
+    return Command(
+        base_twist=np.asarray(cmd[TWIST_KEY], np.float32).reshape(3),
+        ee_pos=np.asarray(cmd["ee_pos"], np.float32).reshape(3),
+        ee_quat=np.asarray(cmd["ee_quat"], np.float32).reshape(4),
+        gripper=np.float32(np.asarray(cmd["gripper"]).reshape(-1)[0]),
     )

@@ -237,7 +237,8 @@ def make_controller(
     "body_pose" (`wbc.body_pose.BodyPoseController`: the decoupled teleop baseline, an operator-set
     trunk height and pitch plus the IK arm), "wbc" (the policy in `checkpoint`,
     its arm residual scaled by `arm_residual_gain`, None: 1 as trained; see
-    `WholeBodyPolicyController`) or "module:Class" (any class with the `LowLevelController`
+    `WholeBodyPolicyController`), "artifact" (the exported WBC step in `checkpoint`, an artifact
+    folder or a checkpoint folder with `artifact/`; `wbc.artifact_controller`) or "module:Class" (any class with the `LowLevelController`
     methods, built without arguments). A gain named for another controller is an error, not
     silently ignored.
     """
@@ -252,6 +253,10 @@ def make_controller(
         from wbc.body_pose import BodyPoseController  # it subclasses DecoupledController
 
         return BodyPoseController()
+    if spec == "artifact":  # the exported deploy step (`wbc.artifact_controller`)
+        from wbc.artifact_controller import ArtifactController
+
+        return ArtifactController(checkpoint)
     if spec == "wbc":
         if not Path(checkpoint).exists():
             raise FileNotFoundError(f"WBC checkpoint folder not found: {checkpoint}")

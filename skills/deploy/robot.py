@@ -26,7 +26,13 @@ from runtime.loop import ControlLoop
 from runtime.robot_io import Driver
 from runtime.safety import Mode, Operator, PolicyOutput, SafetyConfig, stand_progress
 from skills.interface import Pose2D
-from wbc.command import Command
+from wbc.command import (  # noqa: F401  (re-exported: the loop's command mapping)
+    COMMAND_KEYS,
+    TWIST_KEY,
+    Command,
+    command_from_inputs,
+    command_inputs,
+)
 
 # The pose the robot holds before a skill speaks: standing still, the arm at the stow pose the
 # navigation skill also uses when no command was sent yet, the gripper open.
@@ -36,32 +42,6 @@ HOLD = Command(
     ee_quat=np.array([1.0, 0.0, 0.0, 0.0], np.float32),
     gripper=np.float32(0.0),
 )
-# The loop's high-level command entries (the WBC artifact's `command/<key>` inputs) by Command
-# field; "twist" is the entry the safety gate zeroes when commands go stale.
-COMMAND_KEYS = {
-    "base_twist": "twist",
-    "ee_pos": "ee_pos",
-    "ee_quat": "ee_quat",
-    "gripper": "gripper",
-}
-TWIST_KEY = COMMAND_KEYS["base_twist"]
-
-
-def command_inputs(command: Command) -> dict[str, np.ndarray]:
-    """A Command as the loop's high-level command mapping."""
-    return {
-        key: np.atleast_1d(np.asarray(getattr(command, field), np.float32))
-        for field, key in COMMAND_KEYS.items()
-    }
-
-
-def command_from_inputs(cmd: Mapping[str, np.ndarray]) -> Command:
-    return Command(
-        base_twist=np.asarray(cmd[TWIST_KEY], np.float32).reshape(3),
-        ee_pos=np.asarray(cmd["ee_pos"], np.float32).reshape(3),
-        ee_quat=np.asarray(cmd["ee_quat"], np.float32).reshape(4),
-        gripper=np.float32(np.asarray(cmd["gripper"]).reshape(-1)[0]),
-    )
 
 
 def actuator_gains(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
