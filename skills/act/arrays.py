@@ -32,6 +32,9 @@ class TrainArrays:
       end: (N,) float32 end labels.
       episode: (N,) int32 episode of each frame.
       text_emb: (E, n_texts, D) per-episode text embeddings, or None.
+      imitate: (N,) float32, 1 on frames of successful episodes, 0 on failed ones (None: all
+        imitated). A failed episode teaches the end head what "not done" looks like (its end
+        labels are all 0) but its actions are not imitated.
     """
 
     features: Any
@@ -40,6 +43,7 @@ class TrainArrays:
     end: Any
     episode: Any
     text_emb: Any = None
+    imitate: Any = None
 
 
 def gather_batch(arrays: TrainArrays, frames, idx, is_pad) -> ACTBatch:
@@ -48,7 +52,11 @@ def gather_batch(arrays: TrainArrays, frames, idx, is_pad) -> ACTBatch:
     inputs = PolicyInputs(
         state=arrays.state[frames], features=arrays.features[frames], text_emb=text
     )
-    return ACTBatch(inputs=inputs, actions=arrays.action[idx], is_pad=is_pad, end=arrays.end[idx])
+    imitate = None if arrays.imitate is None else arrays.imitate[frames]
+    return ACTBatch(
+        inputs=inputs, actions=arrays.action[idx], is_pad=is_pad, end=arrays.end[idx],
+        imitate=imitate,
+    )  # fmt: skip
 
 
 def split_episodes(episodes: Sequence[EpisodeData], val_fraction: float) -> tuple[list, list]:
@@ -126,9 +134,13 @@ def make_train_arrays(
         features=features,
         state=norm_stats["state"].normalize(state).astype(np.float32),
         action=norm_stats["action"].normalize(cat([e.action for e in episodes])).astype(np.float32),
-        end=cat([e.end for e in episodes]).astype(np.float32),
+        # a failed episode never reached the end: none of its frames is an end frame
+        end=cat([e.end * bool(e.success) for e in episodes]).astype(np.float32),
         episode=np.repeat(np.arange(len(episodes), dtype=np.int32), lengths),
         text_emb=None if text_emb is None else np.asarray(text_emb, np.float32),
+        imitate=np.repeat(
+            np.array([float(bool(e.success)) for e in episodes], np.float32), lengths
+        ),
     )
 
 

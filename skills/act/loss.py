@@ -26,19 +26,24 @@ class ACTBatch:
       actions: (B, k, A) normalised target actions (last action repeated past the end).
       is_pad: (B, k) bool, chunk steps past the episode end.
       end: (B, k) float32 end labels (1 on the demo's last n frames).
+      imitate: (B,) float32 weight of each sample's action terms (0: a failed episode, which
+        trains the end head only); None: all 1.
     """
 
     inputs: PolicyInputs
     actions: jax.Array
     is_pad: jax.Array
     end: jax.Array
+    imitate: jax.Array | None = None
 
 
 def _chunk_terms(out, batch: ACTBatch) -> tuple[jax.Array, jax.Array, jax.Array]:
     valid = (~batch.is_pad).astype(jnp.float32)  # (B, k)
     n_valid = jnp.maximum(valid.sum(), 1.0)
+    imitated = valid if batch.imitate is None else valid * batch.imitate[:, None]
+    n_imitated = jnp.maximum(imitated.sum(), 1.0)
     abs_err = jnp.abs(out.actions - batch.actions)  # (B, k, A)
-    l1 = (abs_err * valid[..., None]).sum() / (n_valid * batch.actions.shape[-1])
+    l1 = (abs_err * imitated[..., None]).sum() / (n_imitated * batch.actions.shape[-1])
     bce = optax.sigmoid_binary_cross_entropy(out.end_logits, batch.end)  # (B, k)
     bce = (bce * valid).sum() / n_valid
     pred = out.end_logits > 0

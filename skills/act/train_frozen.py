@@ -88,9 +88,13 @@ def train_on_features(
         meta_saved, _ = load_meta(run_dir)
         norm_stats = {k: NormStats.from_json(v) for k, v in meta_saved["norm_stats"].items()}
     else:
-        norm_stats = dataset_norm_stats(
+        norm_stats = dataset_norm_stats(  # of the imitated (successful) episodes
+            [episodes[i] for i in train_eps if episodes[i].success] or
             [episodes[i] for i in train_eps], proprio=spec.proprio, min_std=cfg.min_std
-        )
+        )  # fmt: skip
+    failed = sum(not e.success for e in episodes)
+    if failed:
+        log(f"{failed} of {len(episodes)} episodes failed: they train the end head only")
     text_emb = None
     if act_cfg.cross_attention:
         texts = episode_texts(episodes, act_cfg.n_texts)

@@ -179,3 +179,31 @@ def test_variants_build_and_run():
         assert ("img_pos" in params) == (cfg.image_pos_embedding == "learned")
         assert ("map_proj" in params) == cfg.cross_attention
         assert "vae_cls" not in params and "encoder_norm" in params
+
+
+def test_failed_episodes_train_the_end_head_only(tiny):
+    """A sample of a failed episode (imitate 0) adds nothing to the action L1, whatever its
+    actions; its end BCE still counts. `make_train_arrays` zeroes a failed episode's end labels."""
+    from skills.act.arrays import make_train_arrays
+    from skills.data.normalize import dataset_norm_stats
+    from skills.data.synthetic import make_synthetic_episode
+
+    cfg, _, params = tiny
+    batch = _batch(cfg, np.random.default_rng(0))
+    model = make_act(cfg, SPEC)
+    weights = jnp.asarray([1.0, 1.0, 0.0])
+    base = act_eval_loss(params, dataclasses.replace(batch, imitate=weights), model=model, cfg=cfg)
+    wild = dataclasses.replace(batch, actions=batch.actions.at[2].add(100.0), imitate=weights)
+    moved = act_eval_loss(params, wild, model=model, cfg=cfg)
+    assert float(moved["val/l1"]) == pytest.approx(float(base["val/l1"]))
+    assert float(moved["val/end_bce"]) == pytest.approx(float(base["val/end_bce"]))
+    plain = act_eval_loss(params, dataclasses.replace(wild, imitate=None), model=model, cfg=cfg)
+    assert float(plain["val/l1"]) > float(base["val/l1"]) + 10
+
+    eps = [make_synthetic_episode(i, length=12, image_hw=(8, 8)) for i in range(2)]
+    eps[1] = dataclasses.replace(eps[1], success=False)
+    stats = dataset_norm_stats(eps, proprio="robot")
+    feats = np.zeros((24, 2, 1, 1, 4), np.float16)
+    arrays = make_train_arrays(eps, feats, stats, None, proprio="robot")
+    assert arrays.end[:12].sum() == eps[0].end.sum() > 0 and arrays.end[12:].sum() == 0
+    np.testing.assert_array_equal(arrays.imitate, [1.0] * 12 + [0.0] * 12)
