@@ -83,3 +83,18 @@ def test_cli_flags_build_the_config(monkeypatch, tmp_path):
     assert not cfg.progress and cfg.only_success
     with pytest.raises(ValueError, match="unknown task"):
         main(["--task", "no_such_scene"])
+
+
+def test_wall_budget_stops_starting_episodes(tmp_path):
+    """`--max-minutes`: no episode starts after the budget; the summary counts those that ran."""
+    cfg = CollectConfig(task="tabletop_grasp", episodes=5, split="id", out=tmp_path, image_size=32,
+                        record_hz=10.0, sheet_episodes=1, progress=False, max_minutes=1e-6,
+                        control=ControllerArgs(controller="decoupled"))  # fmt: skip
+    summary = collect(cfg)
+    assert summary["episodes_run"] <= 1 and summary["episodes_run"] < cfg.episodes
+    assert (
+        json.loads((tmp_path / "summary.json").read_text())["episodes_run"]
+        == summary["episodes_run"]
+    )
+    with pytest.raises(ValueError, match="max_minutes must be > 0"):
+        CollectConfig(max_minutes=0.0)
