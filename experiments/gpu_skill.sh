@@ -130,18 +130,24 @@ if has train; then
   WALL[train]=$(elapsed "$t")
 fi
 
+# eval_target SPEC: sets `run` (the folder to evaluate) and `label` (its results name) for an
+# EVALS entry, `task:name` (a run of the train phase) or a skill folder.
+eval_target() {
+  if [[ "$1" == *:* ]]; then
+    IFS=: read -r task name <<<"$1"
+    run="$WORK/$task/runs/$name" label="${task}_$name"
+  else
+    run=$1 label=$(basename "$1")_shipped
+  fi
+}
+
 if has eval; then
   t=$(date +%s)
   per=$(((EVAL_EPISODES + EVAL_SHARDS - 1) / EVAL_SHARDS))
   rm -rf "$WORK/eval" && mkdir -p "$WORK/eval"
   pids=()
   for spec in $EVALS; do
-    if [[ "$spec" == *:* ]]; then
-      IFS=: read -r task name <<<"$spec"
-      run="$WORK/$task/runs/$name" label="${task}_$name"
-    else
-      run=$spec label=$(basename "$spec")_shipped
-    fi
+    eval_target "$spec"
     for split in id ood; do
       for s in $(seq 0 $((EVAL_SHARDS - 1))); do
         n=$((EVAL_EPISODES - s * per < per ? EVAL_EPISODES - s * per : per))
@@ -159,8 +165,7 @@ if has eval; then
   rc=0
   for p in "${pids[@]}"; do wait "$p" || rc=$?; done
   for spec in $EVALS; do
-    if [[ "$spec" == *:* ]]; then IFS=: read -r task name <<<"$spec"; label="${task}_$name"
-    else label=$(basename "$spec")_shipped; fi
+    eval_target "$spec"
     dest="$WORK/results/eval_$label"
     mkdir -p "$dest"
     python3 -m skills.eval.merge "$dest" "$WORK/eval/$label"/*-*/eval.json >"$dest/merge.log" 2>&1

@@ -45,8 +45,6 @@ class ArtifactController:
       moves_base: True (a whole-body policy: the experts walk it on twist commands).
       command_cfg: the command frame, the default `CommandConfig` (as `experiments/deploy.py`
         drives the artifact).
-      arm_action_scale: (6,) the arm entries of the manifest's action scale (0 at arm residual
-        gain 0), for the record of what ran.
     """
 
     moves_base = True
@@ -67,7 +65,6 @@ class ArtifactController:
         robot_spec = art.manifest.robot
         self.kp = np.asarray(robot_spec.kp, float)
         self.kd = np.asarray(robot_spec.kd, float)
-        self.arm_action_scale = np.asarray(robot_spec.action_scale[12:18], float)
         self._ids = None
         self._model: mujoco.MjModel | None = None
         self._tick = 0

@@ -219,7 +219,7 @@ def run_episode(
                 break
     # A latching scene succeeded when it fired; in the others the detector must hold at the end
     # (an object dropped during the tail is a failure).
-    done = fired if scene.success_latches else False
+    done = scene.success_latches and fired
     success = not diverged and not solved_at_start and (done or scene.success(model, data, variant))
     command = np.stack(cmds) if cmds else np.zeros((0, COMMAND_SIZE), np.float32)
     return Rollout(
