@@ -11,9 +11,12 @@
 #   collect  TASKS (space-separated) with WORKERS processes each (space-separated, one per task),
 #            each collecting `--only-success` I.D. episodes for COLLECT_MIN minutes (seeds 1000 +
 #            worker * 1000, never the evaluation's 100000+); merged into $WORK/<task>/demos.
+#            ONLY_SUCCESS=0 keeps failed episodes too (end-head negatives; training caps their
+#            share of a batch, `--train.max-failed-share`).
 #   train    RUNS: `task:name:preset` each, trained at once on the one GPU (TRAIN_ARGS_<name>
 #            adds flags, e.g. TRAIN_ARGS_paper="--act.dtype bfloat16"), each for TRAIN_MIN minutes
 #            of training loop (`--train.max-minutes`); run folder $WORK/<task>/runs/<name>.
+#            RESUME=1 continues each run of an earlier call (`--resume`) for TRAIN_MIN more.
 #   eval     EVALS: `task:name` (a run of the train phase) or a skill folder (e.g.
 #            checkpoints/skills/ground_grasp); each split (id, ood) of EVAL_EPISODES episodes is cut
 #            into EVAL_SHARDS seed ranges run as parallel processes, then merged
@@ -50,13 +53,15 @@ if has collect; then
   t=$(date +%s)
   read -r -a tasks <<<"$TASKS"
   read -r -a workers <<<"$WORKERS"
+  only_success=--only-success
+  [ "${ONLY_SUCCESS:-1}" = 0 ] && only_success=
   for i in "${!tasks[@]}"; do
     task=${tasks[$i]}
     rm -rf "$WORK/$task/parts" "$WORK/$task/demos" && mkdir -p "$WORK/$task/parts"
     for w in $(seq 0 $((${workers[$i]:-${workers[0]}} - 1))); do
       JAX_PLATFORMS=cpu timeout $(python3 -c "print(int($COLLECT_MIN * 60 + 120))") \
         python3 experiments/collect_demos.py --task "$task" --episodes 1000 --split id \
-        --only-success --image-size 128 --seed $((1000 + w * 1000)) --max-minutes "$COLLECT_MIN" \
+        $only_success --image-size 128 --seed $((1000 + w * 1000)) --max-minutes "$COLLECT_MIN" \
         --out "$WORK/$task/parts/$w" --no-progress >"$WORK/$task/parts/collect_$w.log" 2>&1 &
     done
   done
@@ -106,12 +111,17 @@ if has train; then
   for spec in "${runs[@]}"; do
     IFS=: read -r task name preset <<<"$spec"
     extra_var="TRAIN_ARGS_$name"
-    rm -rf "$WORK/$task/runs/$name.tmp" && mkdir -p "$WORK/$task/runs/$name.tmp"
-    # shellcheck disable=SC2086
+    if [ "${RESUME:-0}" = 1 ]; then  # the run folder keeps its config; only the budget is new
+      args=(--resume "$WORK/$task/runs/$name" --preset "$preset")
+    else
+      rm -rf "$WORK/$task/runs/$name.tmp" && mkdir -p "$WORK/$task/runs/$name.tmp"
+      # shellcheck disable=SC2206
+      args=(--preset "$preset" --data "$WORK/$task/demos" --runs-dir "$WORK/$task/runs/$name.tmp"
+        --cache-dir "$WORK/cache" --name "$name" ${!extra_var:-})
+    fi
     XLA_PYTHON_CLIENT_MEM_FRACTION=$frac timeout $(python3 -c "print(int($TRAIN_MIN * 60 + 240))") \
-      python3 experiments/train_skill.py --preset "$preset" --data "$WORK/$task/demos" \
-      --runs-dir "$WORK/$task/runs/$name.tmp" --cache-dir "$WORK/cache" --name "$name" --quiet \
-      --train.max-minutes "$TRAIN_MIN" ${!extra_var:-} >"$WORK/results/train_${task}_$name.log" 2>&1 &
+      python3 experiments/train_skill.py "${args[@]}" --quiet --train.max-minutes "$TRAIN_MIN" \
+      >>"$WORK/results/train_${task}_$name.log" 2>&1 &
     pids+=($!)
   done
   rc=0
@@ -119,8 +129,10 @@ if has train; then
   for spec in "${runs[@]}"; do
     IFS=: read -r task name preset <<<"$spec"
     run=$(ls -d "$WORK/$task/runs/$name.tmp"/*/ 2>/dev/null | head -1)
-    if [ -n "$run" ]; then
+    if [ "${RESUME:-0}" != 1 ] && [ -n "$run" ]; then
       rm -rf "$WORK/$task/runs/$name" && mv "$run" "$WORK/$task/runs/$name"
+    fi
+    if [ -d "$WORK/$task/runs/$name" ]; then
       mkdir -p "$WORK/results/run_${task}_$name"
       cp "$WORK/$task/runs/$name"/{config.json,metrics.jsonl,loss.png} \
         "$WORK/results/run_${task}_$name/" 2>/dev/null

@@ -29,6 +29,7 @@ from skills.act.loss import ACTBatch, act_eval_loss, act_loss
 from skills.act.model import ACT
 from skills.act.placement import Placement
 from skills.act.run_log import RunLogger
+from skills.act.sampling import FramePools
 from skills.data.chunks import flat_chunk_indices
 from skills.types import Metrics, Params
 
@@ -59,6 +60,8 @@ class TrainConfig:
       max_minutes: wall-clock budget of the training loop (None: none). When it runs out, the
         step reached is logged, validated and checkpointed and training stops there, so a run
         under a device call's time limit ends with a usable checkpoint instead of being killed.
+      max_failed_share: at most this share of each batch comes from failed episodes (end-head
+        negatives, `skills.act.sampling`); below it, they are drawn in proportion to their frames.
     """
 
     steps: int = 100_000
@@ -78,6 +81,7 @@ class TrainConfig:
     device_features_max_gb: float = 8.0
     devices: int = 1
     max_minutes: float | None = None
+    max_failed_share: float = 0.25
 
     def __post_init__(self):
         for name in (
@@ -98,6 +102,10 @@ class TrainConfig:
             )
         if self.max_minutes is not None and self.max_minutes <= 0:
             raise ValueError(f"TrainConfig.max_minutes must be > 0, got {self.max_minutes}")
+        if not 0.0 <= self.max_failed_share <= 1.0:
+            raise ValueError(
+                f"TrainConfig.max_failed_share must be in [0, 1], got {self.max_failed_share}"
+            )
         if not 0.0 <= self.val_fraction < 1.0:
             raise ValueError(f"TrainConfig.val_fraction must be in [0, 1), got {self.val_fraction}")
 
@@ -261,7 +269,9 @@ def fit(
         def evaluate(params, frames, idx, pad):
             return jit_eval(params, place.put_batch(gather_batch(arrays, frames, idx, pad)))
 
-    train_pool = episode_frames(lengths, train_eps)
+    pools = FramePools.make(
+        episode_frames(lengths, train_eps), arrays.imitate, cfg.max_failed_share
+    )
     val_frames = _val_frames(lengths, val_eps, cfg.val_frames, cfg.batch_size)
     base_key = jax.random.key(cfg.seed)
     writer = CheckpointWriter(run_dir / "checkpoints", meta, max_to_keep=cfg.keep_checkpoints)
@@ -298,9 +308,7 @@ def fit(
                 rows.append({"step": 0, **row0})
             for step in range(start_step, cfg.steps):
                 rng = np.random.default_rng((cfg.seed, step))
-                frames = np.sort(
-                    train_pool[rng.integers(0, len(train_pool), cfg.batch_size)]
-                )  # memmap-friendly
+                frames = pools.draw(rng, cfg.batch_size)
                 idx, pad = flat_chunk_indices(lengths, frames, k)
                 key = jax.random.fold_in(base_key, step)
                 state, metrics = train_step(state, frames, idx, pad, key)

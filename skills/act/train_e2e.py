@@ -58,6 +58,7 @@ from skills.act.frames import calibration_frames, episode_images
 from skills.act.loss import act_eval_loss
 from skills.act.model import init_act, make_act
 from skills.act.run_log import RunLogger
+from skills.act.sampling import FramePools
 from skills.act.train import (
     TrainConfig,
     TrainState,
@@ -151,7 +152,9 @@ def fit_e2e(
         step_fn = lambda st, f, i, p, k: jit_step(st, gather_batch(data, f, i, p), k)  # noqa: E731
         eval_fn = lambda pr, f, i, p: jit_eval(pr, gather_batch(data, f, i, p))  # noqa: E731
     k = model.cfg.chunk_size
-    train_pool = episode_frames(lengths, train_eps)
+    pools = FramePools.make(
+        episode_frames(lengths, train_eps), arrays.imitate, cfg.max_failed_share
+    )
     val_frames = _val_frames(lengths, val_eps, cfg.val_frames, cfg.batch_size)
     base_key = jax.random.key(cfg.seed)
     writer = CheckpointWriter(run_dir / "checkpoints", meta, max_to_keep=cfg.keep_checkpoints)
@@ -180,7 +183,7 @@ def fit_e2e(
             record(0, validate(state.params))
         for step in range(start_step, cfg.steps):
             rng = np.random.default_rng((cfg.seed, step))
-            frames = np.sort(train_pool[rng.integers(0, len(train_pool), cfg.batch_size)])
+            frames = pools.draw(rng, cfg.batch_size)
             idx, pad = flat_chunk_indices(lengths, frames, k)
             state, metrics = step_fn(state, frames, idx, pad, jax.random.fold_in(base_key, step))
             pending.append(metrics)
@@ -263,8 +266,15 @@ def train_end_to_end(
     if saved is not None:  # the stats the policy was trained on
         norm_stats = {k: NormStats.from_json(v) for k, v in saved["norm_stats"].items()}
     else:
-        norm_stats = dataset_norm_stats(
+        norm_stats = dataset_norm_stats(  # of the imitated (successful) episodes
+            [episodes[i] for i in train_eps if episodes[i].success] or
             [episodes[i] for i in train_eps], proprio=spec.proprio, min_std=cfg.min_std
+        )  # fmt: skip
+    failed = sum(not e.success for e in episodes)
+    if failed:
+        log(
+            f"{failed} of {len(episodes)} episodes failed: they train the end head only, at most "
+            f"{cfg.max_failed_share:.0%} of each batch"
         )
     arrays = make_train_arrays(episodes, images, norm_stats, None, proprio=spec.proprio)
     model = make_e2e_model(act_cfg, spec, encoder)

@@ -94,7 +94,10 @@ def train_on_features(
         )  # fmt: skip
     failed = sum(not e.success for e in episodes)
     if failed:
-        log(f"{failed} of {len(episodes)} episodes failed: they train the end head only")
+        log(
+            f"{failed} of {len(episodes)} episodes failed: they train the end head only, at most "
+            f"{cfg.max_failed_share:.0%} of each batch"
+        )
     text_emb = None
     if act_cfg.cross_attention:
         texts = episode_texts(episodes, act_cfg.n_texts)
