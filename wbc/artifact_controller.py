@@ -70,11 +70,10 @@ class ArtifactController:
         self._tick = 0
 
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        from runtime.drivers.sim import _Ids
+        from runtime.drivers.sim import SimIds, actuator_gains
 
-        ids = _Ids.from_model(model)
-        kp = model.actuator_gainprm[ids.ctrl, 0]
-        kd = -model.actuator_biasprm[ids.ctrl, 2]
+        ids = SimIds.from_model(model)
+        kp, kd = actuator_gains(model)
         for name, have, want in (("kp", kp, self.kp), ("kd", kd, self.kd)):
             if not np.allclose(have, want, rtol=GAIN_RTOL, atol=1e-9):
                 worst = int(np.argmax(np.abs(have - want)))

@@ -28,8 +28,9 @@ class SimConfig:
 
 
 @dataclasses.dataclass(frozen=True)
-class _Ids:
-    """Addresses of the policy joints and sensors in one compiled model."""
+class SimIds:
+    """Addresses of the policy joints and sensors in one compiled model (the sim driver's, and
+    `wbc.artifact_controller`'s, which reads a `RobotState` from a caller's `MjData`)."""
 
     qpos: np.ndarray
     qvel: np.ndarray
@@ -45,7 +46,7 @@ class _Ids:
     root_qvel: int  # free joint: world linear velocity, then body angular velocity
 
     @classmethod
-    def from_model(cls, model: mujoco.MjModel) -> _Ids:
+    def from_model(cls, model: mujoco.MjModel) -> SimIds:
         idx = robot.RobotIndex.from_model(model)
 
         def sensor(name):
@@ -68,7 +69,16 @@ class _Ids:
         )
 
 
-def apply_command(model: mujoco.MjModel, data: mujoco.MjData, ids: _Ids, cmd: JointCommand) -> None:
+def actuator_gains(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+    """(kp, kd) of the leg then arm position actuators of `model` (policy joint order): the gains
+    a deploy-step artifact's targets were exported for."""
+    ctrl = SimIds.from_model(model).ctrl
+    return model.actuator_gainprm[ctrl, 0].copy(), -model.actuator_biasprm[ctrl, 2].copy()
+
+
+def apply_command(
+    model: mujoco.MjModel, data: mujoco.MjData, ids: SimIds, cmd: JointCommand
+) -> None:
     """Write a JointCommand into the position actuators (gains, set points) and qfrc_applied."""
     kp, kd = np.asarray(cmd.kp, float), np.asarray(cmd.kd, float)
     model.actuator_gainprm[ids.ctrl, 0] = kp
@@ -81,7 +91,7 @@ def apply_command(model: mujoco.MjModel, data: mujoco.MjData, ids: _Ids, cmd: Jo
     data.qfrc_applied[ids.qvel] = cmd.tau
 
 
-def foot_contacts(data: mujoco.MjData, ids: _Ids) -> np.ndarray:
+def foot_contacts(data: mujoco.MjData, ids: SimIds) -> np.ndarray:
     touching = set()
     for c in data.contact[: data.ncon]:
         if c.dist <= 0:
@@ -89,7 +99,7 @@ def foot_contacts(data: mujoco.MjData, ids: _Ids) -> np.ndarray:
     return np.array([g in touching for g in ids.foot_order])
 
 
-def read_state(data: mujoco.MjData, ids: _Ids, stamp: float, tick: int) -> RobotState:
+def read_state(data: mujoco.MjData, ids: SimIds, stamp: float, tick: int) -> RobotState:
     return RobotState(
         joint_pos=data.qpos[ids.qpos].copy(),
         joint_vel=data.qvel[ids.qvel].copy(),
@@ -131,7 +141,7 @@ class MujocoDriver:
                 f"control_dt {self.cfg.control_dt} is not a multiple of the timestep {self.model.opt.timestep}"
             )
         self.n_substeps = int(round(ratio))
-        self.ids = _Ids.from_model(self.model)
+        self.ids = SimIds.from_model(self.model)
         if keyframe is not None and self.model.nkey:
             mujoco.mj_resetDataKeyframe(self.model, self.data, self.model.key(keyframe).id)
         mujoco.mj_forward(self.model, self.data)

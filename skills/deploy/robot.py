@@ -22,6 +22,7 @@ import numpy as np
 
 from envs import robot
 from runtime.clock import Clock
+from runtime.drivers.sim import actuator_gains  # noqa: F401  (re-exported for skills.deploy)
 from runtime.loop import ControlLoop
 from runtime.robot_io import Driver
 from runtime.safety import Mode, Operator, PolicyOutput, SafetyConfig, stand_progress
@@ -42,13 +43,6 @@ HOLD = Command(
     ee_quat=np.array([1.0, 0.0, 0.0, 0.0], np.float32),
     gripper=np.float32(0.0),
 )
-
-
-def actuator_gains(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
-    """(kp, kd) of the leg then arm position actuators of `model` (policy joint order)."""
-    idx = robot.RobotIndex.from_model(model)
-    ctrl = np.concatenate([idx.leg_ctrl, idx.arm_ctrl])
-    return model.actuator_gainprm[ctrl, 0].copy(), -model.actuator_biasprm[ctrl, 2].copy()
 
 
 class ControllerPolicy:
