@@ -55,6 +55,10 @@ class EvalSkillConfig:
       max_seconds: time limit per episode (default: the scene's).
       allow_demo_seeds: evaluate on the demonstrations' own scenes (an overfitting check, not
         a success rate).
+      ensemble_coeff: override the policy's temporal-ensembling coefficient m (ACT's weights
+        exp(-m i), i = 0 the oldest prediction; negative favours newer ones).
+      no_ensemble: execute chunks without ensembling, `action_steps` actions per query.
+      action_steps: actions executed per query with `--no-ensemble` (default the policy's).
       progress: show a progress bar.
       control: the low-level controller (as for collection).
     """
@@ -72,6 +76,9 @@ class EvalSkillConfig:
     policy_hz: float | None = None
     max_seconds: float | None = None
     allow_demo_seeds: bool = False
+    ensemble_coeff: float | None = None
+    no_ensemble: bool = False
+    action_steps: int | None = None
     progress: bool = True
     control: Annotated[ControllerArgs, Flat] = ControllerArgs()
 
@@ -80,6 +87,25 @@ class EvalSkillConfig:
             raise ValueError(f"--episodes must be >= 1, got {self.episodes}")
         if self.videos < 0 or self.sheet_episodes < 0:
             raise ValueError("--videos and --sheet-episodes must be >= 0")
+        if self.no_ensemble and self.ensemble_coeff is not None:
+            raise ValueError("--no-ensemble and --ensemble-coeff exclude each other")
+        if self.action_steps is not None and not self.no_ensemble:
+            raise ValueError(
+                "--action-steps applies with --no-ensemble (ensembling acts every step)"
+            )
+        if self.action_steps is not None and self.action_steps < 1:
+            raise ValueError(f"--action-steps must be >= 1, got {self.action_steps}")
+
+    def chunk_spec(self, spec):
+        """The policy's `ChunkSpec` with this evaluation's overrides."""
+        if self.no_ensemble:
+            steps = self.action_steps or (spec.action_steps if spec.ensemble_coeff is None else 0)
+            return dataclasses.replace(
+                spec, ensemble_coeff=None, action_steps=steps or spec.chunk_size
+            )
+        if self.ensemble_coeff is not None:
+            return dataclasses.replace(spec, ensemble_coeff=self.ensemble_coeff, action_steps=1)
+        return spec
 
     @property
     def splits(self) -> tuple[str, ...]:
@@ -147,6 +173,7 @@ def evaluate(cfg: EvalSkillConfig) -> dict[str, Any]:
     size = cfg.image_size or facts.image_size or 224
     policy_hz = cfg.policy_hz or getattr(policy, "fps", None) or facts.fps or 25.0
     loop_cfg = ClosedLoopConfig(policy_hz=policy_hz, max_seconds=cfg.max_seconds)
+    spec = cfg.chunk_spec(policy.cfg.chunk_spec())
     out = Path(cfg.out) if cfg.out else run / "eval" / task
     out.mkdir(parents=True, exist_ok=True)
     scene = make_scene(task)
@@ -160,7 +187,7 @@ def evaluate(cfg: EvalSkillConfig) -> dict[str, Any]:
         "arm_residual_gain": cfg.control.gain(demo=True),
         "image_size": size,
         "policy_hz": policy_hz,
-        "chunking": dataclasses.asdict(policy.cfg.chunk_spec()),
+        "chunking": dataclasses.asdict(spec),
         "splits": {},
         "episodes": {},
     }
@@ -182,7 +209,7 @@ def evaluate(cfg: EvalSkillConfig) -> dict[str, Any]:
                 variant = scene.sample(seed, split)
                 model, data = scene.build(variant)
                 keep = i < max(cfg.videos, cfg.sheet_episodes)
-                runner = SkillRunner(policy, scene.task_texts(variant))
+                runner = SkillRunner(policy, scene.task_texts(variant), spec)
                 with CameraRenderer(model, cam_cfg) as renderer:
                     ep = run_closed_loop(
                         scene, variant, model, data, controller, runner, renderer,

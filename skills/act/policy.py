@@ -27,6 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from runtime.manifest import ChunkSpec
 from runtime.robot_io import RobotState
 from runtime.skill import ChunkExecutor, hold_steps, qpos_from_state
 from skills.act.backbone import Backbone, backbone_from_meta
@@ -272,9 +273,12 @@ class SkillRunner:
     once (see `runtime.skill`).
     """
 
-    def __init__(self, policy: SkillPolicy, texts: Sequence[str] | str = ()):
+    def __init__(
+        self, policy: SkillPolicy, texts: Sequence[str] | str = (), spec: ChunkSpec | None = None
+    ):
+        """`spec` overrides the policy's own chunking and end rule (an evaluation's ablation)."""
         self.policy, self.texts = policy, texts
-        self.executor = ChunkExecutor(policy.cfg.chunk_spec())
+        self.executor = ChunkExecutor(spec if spec is not None else policy.cfg.chunk_spec())
 
     @property
     def fps(self) -> float | None:

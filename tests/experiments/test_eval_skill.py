@@ -150,3 +150,37 @@ def test_deploy_skill_overrides_must_name_a_scene_that_trains_the_skill():
         deploy_skills(("pick=button_press",))
     with pytest.raises(ValueError, match="SKILL=SCENE"):
         deploy_skills(("grasp",))
+
+
+def test_chunking_overrides_reach_the_runner_and_bad_combinations_are_refused(trained, tmp_path):
+    root, summary = trained
+    args = [summary["run_dir"], "--episodes", "1", "--max-seconds", "0.4", "--videos", "0",
+            "--sheet-episodes", "0", "--no-progress", "--controller", "decoupled",
+            "--seed", str(SEED), "--allow-demo-seeds", "--out", str(tmp_path)]  # fmt: skip
+    res = eval_skill.main([*args, "--no-ensemble", "--action-steps", "5"])
+    assert res["chunking"]["ensemble_coeff"] is None and res["chunking"]["action_steps"] == 5
+    res = eval_skill.main([*args, "--ensemble-coeff", "-0.1"])
+    assert res["chunking"]["ensemble_coeff"] == -0.1 and res["chunking"]["action_steps"] == 1
+    with pytest.raises(ValueError, match="exclude each other"):
+        eval_skill.main([*args, "--no-ensemble", "--ensemble-coeff", "0.0"])
+    with pytest.raises(ValueError, match="--action-steps applies with --no-ensemble"):
+        eval_skill.main([*args, "--action-steps", "5"])
+
+
+def test_openloop_replay_of_the_training_demo_is_close_and_written(trained, tmp_path):
+    """The overfit policy replayed on its one training demo: its end-effector targets stay near
+    the demo's, the episode is tagged as training data, and the report files are written."""
+    from experiments import openloop_skill
+
+    root, summary = trained
+    doc = openloop_skill.main([summary["run_dir"], "--data", str(root / "demos"),
+                               "--episodes", "1", "--out", str(tmp_path)])  # fmt: skip
+    assert doc["trained_on_data"] and [e["split"] for e in doc["episodes"]] == ["train"]
+    ep = doc["episodes"][0]
+    demo = read_episode(root / "demos" / "episode_0.hdf5", images=False)
+    spread = float(np.linalg.norm(demo.action[:, 3:6].std(axis=0)))
+    assert ep["frames"] == demo.length
+    assert ep["newest"]["ee_pos_m"][0] < spread, (ep["newest"], spread)
+    assert set(doc["summary"]) == {"train"} and (tmp_path / "OPENLOOP.md").is_file()
+    with pytest.raises(FileNotFoundError, match="no such folder"):
+        openloop_skill.main([summary["run_dir"], "--data", str(tmp_path / "none")])
