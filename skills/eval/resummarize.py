@@ -36,6 +36,7 @@ def episode_from_json(d: dict[str, Any]) -> ClosedLoopEpisode:
         decisions=int(d["decisions"]),
         end_prob=np.zeros(0, np.float32),
         actions=np.zeros((0, COMMAND_SIZE), np.float32),
+        close_offset_m=None if d.get("close_offset_m") is None else tuple(d["close_offset_m"]),
     )
 
 

@@ -14,7 +14,9 @@ fall (trunk below `FALL_HEIGHT` or tilted past `FALL_UPRIGHT`, as the WBC's trai
 non-finite action or end probability, or diverged physics. Success is the detector at the end
 (latching scenes: at any decision step). Besides, the first decision step at which the detector
 held is recorded, so the end signal's timeliness (stop time minus first success) and false early
-stops (the end signal while the detector does not hold) can be reported.
+stops (the end signal while the detector does not hold) can be reported. Where the variant's
+target is a body of the scene (the object of a pick), the hand's offset from it when the policy
+first commands the gripper closed is recorded too: how far off a grasp was, in metres.
 """
 
 from __future__ import annotations
@@ -104,6 +106,9 @@ class ClosedLoopEpisode:
       end_prob: (decisions,) end probability of each step.
       actions: (decisions, 11) commands sent.
       frames: camera -> (decisions, H, W, 3) uint8 when recorded, else empty.
+      close_offset_m: (horizontal, vertical) offset [m] of the EE site from the target body's
+        position at the first decision that commanded the gripper closed (>= 0.5 after an open
+        one); None where the policy never closed it or the scene has no target body.
     """
 
     seed: int
@@ -116,6 +121,7 @@ class ClosedLoopEpisode:
     end_prob: np.ndarray
     actions: np.ndarray
     frames: Mapping[str, np.ndarray] = dataclasses.field(default_factory=dict)
+    close_offset_m: tuple[float, float] | None = None
 
     @property
     def false_early_stop(self) -> bool:
@@ -143,6 +149,9 @@ class ClosedLoopEpisode:
             "false_early_stop": self.false_early_stop,
             "decisions": self.decisions,
             "max_end_prob": float(np.max(self.end_prob)) if self.decisions else None,
+            "close_offset_m": None
+            if self.close_offset_m is None
+            else [round(float(x), 4) for x in self.close_offset_m],
         }
 
 
@@ -151,6 +160,24 @@ def fallen(model: mujoco.MjModel, data: mujoco.MjData, trunk_body: int) -> bool:
     del model
     z_axis_up = float(data.xmat[trunk_body].reshape(3, 3)[2, 2])
     return bool(data.xpos[trunk_body][2] < FALL_HEIGHT or z_axis_up < FALL_UPRIGHT)
+
+
+CLOSED = 0.5  # a gripper command at or above this is "close" (the WBC's gripper is 0 open, 1 shut)
+
+
+def target_body(model: mujoco.MjModel, variant: SceneVariant) -> int | None:
+    """The body id of the variant's target where it is a body of the model (a pick's object)."""
+    name = getattr(variant, "target", None)
+    if not isinstance(name, str):
+        return None
+    body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
+    return None if body < 0 else int(body)
+
+
+def hand_offset(model: mujoco.MjModel, data: mujoco.MjData, body: int) -> tuple[float, float]:
+    """(horizontal, vertical) offset [m] of the EE site from a body's position."""
+    d = data.site_xpos[model.site(robot.EE_SITE).id] - data.xpos[body]
+    return float(np.linalg.norm(d[:2])), float(d[2])
 
 
 def run_closed_loop(
@@ -201,6 +228,8 @@ def run_closed_loop(
         )  # fmt: skip
     end_probs, actions, frames = [], [], {}
     first_success, fired, reason = None, False, TIMEOUT
+    target = target_body(model, variant)
+    was_open, close_offset = True, None
     executed = 0  # decisions whose action ran for its hold steps
     for decision in range(n_decisions):
         t = decision / cfg.policy_hz
@@ -223,6 +252,10 @@ def run_closed_loop(
             reason = END_SIGNAL
             break
         actions.append(action)
+        closing = float(action[-1]) >= CLOSED
+        if closing and was_open and close_offset is None and target is not None:
+            close_offset = hand_offset(model, data, target)
+        was_open = not closing
         ctrl_cmd = action_to_command(action, limits)
         for _ in range(cfg.hold_steps):
             data.ctrl[:] = controller(data, ctrl_cmd)
@@ -252,6 +285,7 @@ def run_closed_loop(
         end_prob=np.asarray(end_probs, np.float32),
         actions=np.stack(actions) if actions else np.zeros((0, COMMAND_SIZE), np.float32),
         frames={k: np.stack(v) for k, v in frames.items()},
+        close_offset_m=close_offset,
     )
 
 

@@ -59,6 +59,29 @@ def summarize(episodes: Sequence[ClosedLoopEpisode]) -> dict[str, Any]:
         f"stopped_within_{STOP_WITHIN_S:g}s": on_time,
         f"stopped_within_{STOP_WITHIN_S:g}s_rate": round(on_time / len(wins), 4) if wins else None,
         "stop_delay_s_median": round(float(np.median(delays)), 3) if delays else None,
+        "close_offset_m": close_offsets(episodes),
+    }
+
+
+def close_offsets(episodes: Sequence[ClosedLoopEpisode]) -> dict[str, Any] | None:
+    """Where the hand was when the policy first closed the gripper, relative to the target:
+    the median horizontal and vertical offsets [m] over the episodes that closed, of successes
+    and of failures apart (None: no episode recorded one)."""
+    closed = [e for e in episodes if e.close_offset_m is not None]
+    if not closed:
+        return None
+
+    def medians(eps):
+        if not eps:
+            return None
+        xy, z = np.array([e.close_offset_m for e in eps]).T
+        return {"n": len(eps), "xy": round(float(np.median(xy)), 4),
+                "z": round(float(np.median(z)), 4)}  # fmt: skip
+
+    return {
+        "closed": len(closed),
+        "success": medians([e for e in closed if e.success]),
+        "failure": medians([e for e in closed if not e.success]),
     }
 
 
@@ -83,4 +106,15 @@ def markdown_table(summaries: dict[str, dict[str, Any]], title: str) -> str:
             f"| {s['false_early_stops']} | {within}/{s['successes']} "
             f"| {s.get('solved_at_start', 0)} |"
         )
+    offsets = [
+        (split, s["close_offset_m"]) for split, s in summaries.items() if s.get("close_offset_m")
+    ]
+    if offsets:
+        lines += ["", "Hand offset from the target when the policy first closed the gripper "
+                  "(median horizontal / vertical, m):", ""]  # fmt: skip
+        for split, o in offsets:
+            parts = [f"{label} {o[k]['xy']:.3f} / {o[k]['z']:+.3f} (n {o[k]['n']})"
+                     for k, label in (("success", "successes"), ("failure", "failures"))
+                     if o[k]]  # fmt: skip
+            lines.append(f"- {split}: {o['closed']} closed; " + "; ".join(parts))
     return "\n".join(lines) + "\n"

@@ -1,5 +1,7 @@
 """Success intervals and episode summaries."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -91,3 +93,38 @@ def test_resummarize_marks_old_episodes_solved_at_start(tmp_path):
     assert not back["episodes"]["ood"][0]["success"] and back["episodes"]["ood"][1]["success"]
     assert "| ood | 1/2 (50%)" in (tmp_path / "EVAL.md").read_text()
     assert resummarize(path)["splits"] == doc["splits"]  # idempotent
+
+
+def test_close_offsets_are_medians_of_successes_and_failures_apart():
+    def ep(success, offset):
+        return dataclasses.replace(_ep(success, TIMEOUT), close_offset_m=offset)
+
+    eps = [ep(True, (0.01, -0.02)), ep(True, (0.03, 0.0)), ep(False, (0.06, 0.01)),
+           ep(False, None)]  # fmt: skip
+    o = summarize(eps)["close_offset_m"]
+    assert o["closed"] == 3
+    assert o["success"] == {"n": 2, "xy": 0.02, "z": -0.01}
+    assert o["failure"] == {"n": 1, "xy": 0.06, "z": 0.01}
+    table = markdown_table({"id": summarize(eps)}, "t")
+    assert "- id: 3 closed; successes 0.020 / -0.010 (n 2); failures 0.060 / +0.010 (n 1)" in table
+    assert summarize([ep(True, None)])["close_offset_m"] is None
+
+
+def test_the_hand_offset_is_read_from_the_target_body_of_a_pick_scene():
+    import mujoco
+
+    from envs.scenes import make_scene
+    from skills.eval.rollout import hand_offset, target_body
+
+    scene = make_scene("ground_grasp")
+    variant = scene.sample(0, "id")
+    model, data = scene.build(variant)
+    scene.reset(model, data, variant)
+    mujoco.mj_forward(model, data)
+    body = target_body(model, variant)
+    assert body is not None and model.body(body).name == variant.target
+    xy, z = hand_offset(model, data, body)
+    ee = data.site_xpos[model.site("ee").id]
+    assert xy == pytest.approx(float(np.linalg.norm((ee - data.xpos[body])[:2])))
+    assert z == pytest.approx(float(ee[2] - data.xpos[body][2]))
+    assert target_body(model, dataclasses.replace(variant, target="no_such_body")) is None
