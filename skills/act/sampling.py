@@ -12,8 +12,12 @@ failed frames in a batch is capped, whatever the dataset's ratio.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable, Sequence
 
 import numpy as np
+
+from skills.data.episodes import EpisodeData
+from skills.data.normalize import NormStats, dataset_norm_stats
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,4 +62,24 @@ class FramePools:
                     self.failed[rng.integers(0, len(self.failed), n_failed)],
                 ]
             )
+        )
+
+
+def imitated_norm_stats(
+    episodes: Sequence[EpisodeData], train_eps: Sequence[int], *, proprio: str, min_std: float
+) -> dict[str, NormStats]:
+    """Normalisation stats of the training episodes that are imitated (successful ones; all of
+    them where none succeeded): a failed episode's actions are not targets."""
+    chosen = [episodes[i] for i in train_eps if episodes[i].success]
+    chosen = chosen or [episodes[i] for i in train_eps]
+    return dataset_norm_stats(chosen, proprio=proprio, min_std=min_std)
+
+
+def log_failed(episodes: Sequence[EpisodeData], max_share: float, log: Callable[[str], None]):
+    """One line on the failed episodes of a dataset, where there are any."""
+    failed = sum(not e.success for e in episodes)
+    if failed:
+        log(
+            f"{failed} of {len(episodes)} episodes failed: they train the end head only, at most "
+            f"{max_share:.0%} of each batch"
         )

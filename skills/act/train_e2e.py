@@ -58,7 +58,7 @@ from skills.act.frames import calibration_frames, episode_images
 from skills.act.loss import act_eval_loss
 from skills.act.model import init_act, make_act
 from skills.act.run_log import RunLogger
-from skills.act.sampling import FramePools
+from skills.act.sampling import FramePools, imitated_norm_stats, log_failed
 from skills.act.train import (
     TrainConfig,
     TrainState,
@@ -71,7 +71,7 @@ from skills.act.train import (
 from skills.act.trainable_backbone import calibrate_batchnorm
 from skills.data.chunks import flat_chunk_indices
 from skills.data.dataset import Dataset, recording_fps
-from skills.data.normalize import NormStats, dataset_norm_stats
+from skills.data.normalize import NormStats
 from skills.encoders import params_fingerprint
 from skills.types import Metrics, Params
 
@@ -266,16 +266,10 @@ def train_end_to_end(
     if saved is not None:  # the stats the policy was trained on
         norm_stats = {k: NormStats.from_json(v) for k, v in saved["norm_stats"].items()}
     else:
-        norm_stats = dataset_norm_stats(  # of the imitated (successful) episodes
-            [episodes[i] for i in train_eps if episodes[i].success] or
-            [episodes[i] for i in train_eps], proprio=spec.proprio, min_std=cfg.min_std
-        )  # fmt: skip
-    failed = sum(not e.success for e in episodes)
-    if failed:
-        log(
-            f"{failed} of {len(episodes)} episodes failed: they train the end head only, at most "
-            f"{cfg.max_failed_share:.0%} of each batch"
+        norm_stats = imitated_norm_stats(
+            episodes, train_eps, proprio=spec.proprio, min_std=cfg.min_std
         )
+    log_failed(episodes, cfg.max_failed_share, log)
     arrays = make_train_arrays(episodes, images, norm_stats, None, proprio=spec.proprio)
     model = make_e2e_model(act_cfg, spec, encoder)
     params = {

@@ -29,9 +29,10 @@ from skills.act.checkpoint import (
 from skills.act.config import ACTConfig
 from skills.act.features import build_feature_cache, cached_episodes
 from skills.act.model import init_act, make_act
+from skills.act.sampling import imitated_norm_stats, log_failed
 from skills.act.train import TrainConfig, fit, make_optimizer
 from skills.data.dataset import Dataset, recording_fps
-from skills.data.normalize import NormStats, dataset_norm_stats
+from skills.data.normalize import NormStats
 
 
 def train_on_features(
@@ -88,16 +89,10 @@ def train_on_features(
         meta_saved, _ = load_meta(run_dir)
         norm_stats = {k: NormStats.from_json(v) for k, v in meta_saved["norm_stats"].items()}
     else:
-        norm_stats = dataset_norm_stats(  # of the imitated (successful) episodes
-            [episodes[i] for i in train_eps if episodes[i].success] or
-            [episodes[i] for i in train_eps], proprio=spec.proprio, min_std=cfg.min_std
-        )  # fmt: skip
-    failed = sum(not e.success for e in episodes)
-    if failed:
-        log(
-            f"{failed} of {len(episodes)} episodes failed: they train the end head only, at most "
-            f"{cfg.max_failed_share:.0%} of each batch"
+        norm_stats = imitated_norm_stats(
+            episodes, train_eps, proprio=spec.proprio, min_std=cfg.min_std
         )
+    log_failed(episodes, cfg.max_failed_share, log)
     text_emb = None
     if act_cfg.cross_attention:
         texts = episode_texts(episodes, act_cfg.n_texts)
