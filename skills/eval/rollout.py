@@ -109,6 +109,9 @@ class ClosedLoopEpisode:
       close_offset_m: (horizontal, vertical) offset [m] of the EE site from the target body's
         position at the first decision that commanded the gripper closed (>= 0.5 after an open
         one); None where the policy never closed it or the scene has no target body.
+      close_other_m: at that decision, the EE site's horizontal distance [m] to the nearest
+        other movable object (a distractor), None without one: a close nearer to it than to the
+        target went for the wrong object.
     """
 
     seed: int
@@ -122,6 +125,7 @@ class ClosedLoopEpisode:
     actions: np.ndarray
     frames: Mapping[str, np.ndarray] = dataclasses.field(default_factory=dict)
     close_offset_m: tuple[float, float] | None = None
+    close_other_m: float | None = None
 
     @property
     def false_early_stop(self) -> bool:
@@ -152,6 +156,7 @@ class ClosedLoopEpisode:
             "close_offset_m": None
             if self.close_offset_m is None
             else [round(float(x), 4) for x in self.close_offset_m],
+            "close_other_m": None if self.close_other_m is None else round(self.close_other_m, 4),
         }
 
 
@@ -178,6 +183,13 @@ def hand_offset(model: mujoco.MjModel, data: mujoco.MjData, body: int) -> tuple[
     """(horizontal, vertical) offset [m] of the EE site from a body's position."""
     d = data.site_xpos[model.site(robot.EE_SITE).id] - data.xpos[body]
     return float(np.linalg.norm(d[:2])), float(d[2])
+
+
+def other_bodies(model: mujoco.MjModel, variant: SceneVariant) -> list[int]:
+    """Body ids of the variant's movable objects other than its target."""
+    ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, o.name) for o in variant.objects]
+    return [int(b) for o, b in zip(variant.objects, ids, strict=True)
+            if b >= 0 and o.name != variant.target]  # fmt: skip
 
 
 def run_closed_loop(
@@ -229,7 +241,8 @@ def run_closed_loop(
     end_probs, actions, frames = [], [], {}
     first_success, fired, reason = None, False, TIMEOUT
     target = target_body(model, variant)
-    was_open, close_offset = True, None
+    others = other_bodies(model, variant) if target is not None else []
+    was_open, close_offset, close_other = True, None, None
     executed = 0  # decisions whose action ran for its hold steps
     for decision in range(n_decisions):
         t = decision / cfg.policy_hz
@@ -255,6 +268,8 @@ def run_closed_loop(
         closing = float(action[-1]) >= CLOSED
         if closing and was_open and close_offset is None and target is not None:
             close_offset = hand_offset(model, data, target)
+            if others:
+                close_other = min(hand_offset(model, data, b)[0] for b in others)
         was_open = not closing
         ctrl_cmd = action_to_command(action, limits)
         for _ in range(cfg.hold_steps):
@@ -286,6 +301,7 @@ def run_closed_loop(
         actions=np.stack(actions) if actions else np.zeros((0, COMMAND_SIZE), np.float32),
         frames={k: np.stack(v) for k, v in frames.items()},
         close_offset_m=close_offset,
+        close_other_m=close_other,
     )
 
 

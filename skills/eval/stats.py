@@ -66,7 +66,8 @@ def summarize(episodes: Sequence[ClosedLoopEpisode]) -> dict[str, Any]:
 def close_offsets(episodes: Sequence[ClosedLoopEpisode]) -> dict[str, Any] | None:
     """Where the hand was when the policy first closed the gripper, relative to the target:
     the median horizontal and vertical offsets [m] over the episodes that closed, of successes
-    and of failures apart (None: no episode recorded one)."""
+    and of failures apart, and how many closes were nearer a distractor than the target (None:
+    no episode recorded one)."""
     closed = [e for e in episodes if e.close_offset_m is not None]
     if not closed:
         return None
@@ -78,8 +79,12 @@ def close_offsets(episodes: Sequence[ClosedLoopEpisode]) -> dict[str, Any] | Non
         return {"n": len(eps), "xy": round(float(np.median(xy)), 4),
                 "z": round(float(np.median(z)), 4)}  # fmt: skip
 
+    wrong = [
+        e for e in closed if e.close_other_m is not None and e.close_other_m < e.close_offset_m[0]
+    ]
     return {
         "closed": len(closed),
+        "nearer_a_distractor": len(wrong),
         "success": medians([e for e in closed if e.success]),
         "failure": medians([e for e in closed if not e.success]),
     }
@@ -116,5 +121,6 @@ def markdown_table(summaries: dict[str, dict[str, Any]], title: str) -> str:
             parts = [f"{label} {o[k]['xy']:.3f} / {o[k]['z']:+.3f} (n {o[k]['n']})"
                      for k, label in (("success", "successes"), ("failure", "failures"))
                      if o[k]]  # fmt: skip
-            lines.append(f"- {split}: {o['closed']} closed; " + "; ".join(parts))
+            lines.append(f"- {split}: {o['closed']} closed ({o['nearer_a_distractor']} nearer a "
+                         "distractor than the target); " + "; ".join(parts))  # fmt: skip
     return "\n".join(lines) + "\n"

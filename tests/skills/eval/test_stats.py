@@ -96,17 +96,22 @@ def test_resummarize_marks_old_episodes_solved_at_start(tmp_path):
 
 
 def test_close_offsets_are_medians_of_successes_and_failures_apart():
-    def ep(success, offset):
-        return dataclasses.replace(_ep(success, TIMEOUT), close_offset_m=offset)
+    def ep(success, offset, other=None):
+        return dataclasses.replace(
+            _ep(success, TIMEOUT), close_offset_m=offset, close_other_m=other
+        )
 
-    eps = [ep(True, (0.01, -0.02)), ep(True, (0.03, 0.0)), ep(False, (0.06, 0.01)),
+    eps = [ep(True, (0.01, -0.02), 0.2), ep(True, (0.03, 0.0)), ep(False, (0.06, 0.01), 0.02),
            ep(False, None)]  # fmt: skip
     o = summarize(eps)["close_offset_m"]
-    assert o["closed"] == 3
+    assert o["closed"] == 3 and o["nearer_a_distractor"] == 1
     assert o["success"] == {"n": 2, "xy": 0.02, "z": -0.01}
     assert o["failure"] == {"n": 1, "xy": 0.06, "z": 0.01}
     table = markdown_table({"id": summarize(eps)}, "t")
-    assert "- id: 3 closed; successes 0.020 / -0.010 (n 2); failures 0.060 / +0.010 (n 1)" in table
+    assert (
+        "- id: 3 closed (1 nearer a distractor than the target); successes 0.020 / -0.010 "
+        "(n 2); failures 0.060 / +0.010 (n 1)"
+    ) in table
     assert summarize([ep(True, None)])["close_offset_m"] is None
 
 
@@ -114,7 +119,7 @@ def test_the_hand_offset_is_read_from_the_target_body_of_a_pick_scene():
     import mujoco
 
     from envs.scenes import make_scene
-    from skills.eval.rollout import hand_offset, target_body
+    from skills.eval.rollout import hand_offset, other_bodies, target_body
 
     scene = make_scene("ground_grasp")
     variant = scene.sample(0, "id")
@@ -128,3 +133,5 @@ def test_the_hand_offset_is_read_from_the_target_body_of_a_pick_scene():
     assert xy == pytest.approx(float(np.linalg.norm((ee - data.xpos[body])[:2])))
     assert z == pytest.approx(float(ee[2] - data.xpos[body][2]))
     assert target_body(model, dataclasses.replace(variant, target="no_such_body")) is None
+    others = other_bodies(model, variant)
+    assert len(others) == len(variant.objects) - 1 and body not in others
