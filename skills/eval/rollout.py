@@ -15,7 +15,7 @@ non-finite action or end probability, or diverged physics. Success is the detect
 (latching scenes: at any decision step). Besides, the first decision step at which the detector
 held is recorded, so the end signal's timeliness (stop time minus first success) and false early
 stops (the end signal while the detector does not hold) can be reported. Where the variant's
-target is a body of the scene (the object of a pick), the hand's offset from it when the policy
+target is one of its movable objects (the object of a pick), the hand's offset from it when the policy
 first commands the gripper closed is recorded too: how far off a grasp was, in metres.
 """
 
@@ -171,9 +171,10 @@ CLOSED = 0.5  # a gripper command at or above this is "close" (the WBC's gripper
 
 
 def target_body(model: mujoco.MjModel, variant: SceneVariant) -> int | None:
-    """The body id of the variant's target where it is a body of the model (a pick's object)."""
+    """The body id of the variant's target where it is one of its movable objects (a pick's);
+    None for a fixture (a door, a button plate), whose body origin is no grasp point."""
     name = getattr(variant, "target", None)
-    if not isinstance(name, str):
+    if not isinstance(name, str) or name not in {o.name for o in variant.objects}:
         return None
     body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
     return None if body < 0 else int(body)

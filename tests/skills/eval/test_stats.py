@@ -135,3 +135,6 @@ def test_the_hand_offset_is_read_from_the_target_body_of_a_pick_scene():
     assert target_body(model, dataclasses.replace(variant, target="no_such_body")) is None
     others = other_bodies(model, variant)
     assert len(others) == len(variant.objects) - 1 and body not in others
+    door = make_scene("door_open")  # a fixture's body origin (the hinge side) is no grasp point
+    door_variant = door.sample(0, "id")
+    assert target_body(door.build(door_variant)[0], door_variant) is None
