@@ -24,8 +24,11 @@ from typing import Annotated, Literal
 if not __package__:  # `python experiments/expert_success.py`: the repo root, for `experiments.*`
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+import numpy as np
+
 from envs.scenes import SCENES, make_scene
 from experiments.cli import ControllerArgs, Flat, parse
+from skills.eval.rollout import CLOSED, hand_offset, target_body
 from wbc.teleop.experts.config import expert_config_for
 from wbc.teleop.experts.registry import make_expert
 from wbc.teleop.rollout import RolloutConfig, run_episode
@@ -38,7 +41,8 @@ class ExpertSuccessConfig:
     Attributes:
       tasks: scene names (`envs.scenes.SCENES`).
       splits: variant splits to run.
-      episodes: episodes per task and split (seeds 0..N-1).
+      episodes: episodes per task and split (seeds seed..seed+N-1).
+      seed: the first seed (e.g. 100000: the skills' evaluation seeds).
       out: folder of `expert_success.json` (None: $OUT, else the current folder).
       control: the low-level controller (`--controller --checkpoint --arm-residual-gain`).
     """
@@ -46,6 +50,7 @@ class ExpertSuccessConfig:
     tasks: tuple[str, ...] = tuple(SCENES)
     splits: tuple[Literal["id", "ood"], ...] = ("id", "ood")
     episodes: int = 10
+    seed: int = 0
     out: Path | None = None
     control: Annotated[ControllerArgs, Flat] = ControllerArgs(controller="decoupled")
 
@@ -61,7 +66,43 @@ class ExpertSuccessConfig:
         return self.out or Path(os.environ.get("OUT", "."))
 
 
-def success_rates(task: str, split: str, episodes: int, control: ControllerArgs) -> dict:
+class CloseWatch:
+    """An operator that passes the expert's commands through and records the hand's offset from
+    the pick's target at the first gripper-close command (as `skills.eval.rollout` does for a
+    learned skill, so the two compare)."""
+
+    def __init__(self, expert, body: int | None):
+        self.expert, self.body = expert, body
+        self.offset: tuple[float, float] | None = None
+        self._was_open = True
+
+    def reset(self, model, data):
+        return self.expert.reset(model, data)
+
+    def command(self, t, model, data):
+        cmd = self.expert.command(t, model, data)
+        closing = float(cmd.gripper) >= CLOSED
+        if closing and self._was_open and self.offset is None and self.body is not None:
+            self.offset = hand_offset(model, data, self.body)
+        self._was_open = not closing
+        return cmd
+
+    @property
+    def finished(self) -> bool:
+        return self.expert.finished
+
+    @property
+    def retries(self) -> int:
+        return int(getattr(self.expert, "retries", 0))
+
+
+def _median_xy(offsets: list[tuple[float, float]]) -> float | None:
+    return round(float(np.median([o[0] for o in offsets])), 4) if offsets else None
+
+
+def success_rates(
+    task: str, split: str, episodes: int, control: ControllerArgs, first_seed: int = 0
+) -> dict:
     scene = make_scene(task)
     gain = control.gain(demo=True)
     controller = control.make(demo=True)
@@ -70,11 +111,15 @@ def success_rates(task: str, split: str, episodes: int, control: ControllerArgs)
     fails = []
     timeouts, failed_checks, pushed, cut_in = Counter(), Counter(), Counter(), Counter()
     t0 = time.perf_counter()
-    for seed in range(episodes):
+    offsets: dict[bool, list[tuple[float, float]]] = {True: [], False: []}
+    for seed in range(first_seed, first_seed + episodes):
         variant = scene.sample(seed, split)
         model, data = scene.build(variant)
         expert = make_expert(scene, variant, expert_cfg, seed=seed, controller=controller)
-        r = run_episode(scene, variant, model, data, controller, expert, None, RolloutConfig())
+        watch = CloseWatch(expert, target_body(model, variant))
+        r = run_episode(scene, variant, model, data, controller, watch, None, RolloutConfig())
+        if watch.offset is not None:
+            offsets[bool(r.success)].append(watch.offset)
         ok += int(r.success)
         retries += r.retries
         diverged += int(r.diverged)
@@ -107,6 +152,11 @@ def success_rates(task: str, split: str, episodes: int, control: ControllerArgs)
         "failed_checks": dict(failed_checks),
         "pushed": dict(pushed),
         "failed_in_phase": dict(cut_in),
+        # A pick's hand, horizontally from the target at the first close (median, m).
+        "close_offset_xy_m": {
+            "success": _median_xy(offsets[True]),
+            "failure": _median_xy(offsets[False]),
+        },  # fmt: skip
         "wall_s": round(time.perf_counter() - t0, 1),
     }
 
@@ -116,7 +166,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     rows = []
     for task in cfg.tasks:
         for split in cfg.splits:
-            row = success_rates(task, split, cfg.episodes, cfg.control)
+            row = success_rates(task, split, cfg.episodes, cfg.control, cfg.seed)
             rows.append(row)
             print(json.dumps(row), flush=True)
     cfg.out_dir.mkdir(parents=True, exist_ok=True)

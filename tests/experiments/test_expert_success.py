@@ -23,6 +23,18 @@ def test_counts_successes_and_sums_the_expert_event_log(tmp_path):
     assert set(row["failed_in_phase"]) <= phases
     assert set(row["phase_timeouts"]) <= phases - {"done"}
     assert row["arm_residual_gain"] is None  # the decoupled arm has no residual
+    # The expert closes at its grasp point, which knows the object's pose: a few cm at most
+    # horizontally from the object's centre (the learned skills close 10 cm away).
+    xy = row["close_offset_xy_m"]
+    assert set(xy) == {"success", "failure"}
+    closes = [v for v in xy.values() if v is not None]
+    assert closes and all(v < 0.05 for v in closes), xy
+
+
+def test_first_seed_moves_the_episodes(tmp_path):
+    (row,) = main(["--tasks", "tabletop_grasp", "--splits", "id", "--episodes", "1",
+                   "--seed", "100000", "--out", str(tmp_path)])  # fmt: skip
+    assert row["failed_seeds"] in ([], [100000])
 
 
 def test_names_an_arm_residual_gain_given_to_the_decoupled_arm():
