@@ -11,7 +11,8 @@ end rule of the policy's chunk spec, its commands through the same low-level con
 demonstrations (`--controller`, default the shipped WBC with the collection arm gain). The
 scene's detector judges success. Writes to `--out` (default `<run>/eval/<task>`): `eval.json`
 (per split: success rate with a 95 % Wilson interval, median completion time, end reasons, false
-early stops, end-signal timeliness; per episode), `EVAL.md`, `contact_sheet_<split>.png` and
+early stops, end-signal timeliness, and for picks the hand's offset from the target at the first
+gripper close; per episode), `EVAL.md`, `contact_sheet_<split>.png` and
 `videos/<split>_<seed>.mp4` for the first `--videos` episodes. JSON is also the last stdout line.
 """
 
