@@ -99,11 +99,11 @@ class EvalSkillConfig:
 
     def chunk_spec(self, spec):
         """The policy's `ChunkSpec` with this evaluation's overrides."""
-        if self.no_ensemble:
-            steps = self.action_steps or (spec.action_steps if spec.ensemble_coeff is None else 0)
-            return dataclasses.replace(
-                spec, ensemble_coeff=None, action_steps=steps or spec.chunk_size
+        if self.no_ensemble:  # default: the policy's own steps, or the whole chunk (LeRobot's)
+            steps = self.action_steps or (
+                spec.action_steps if spec.ensemble_coeff is None else spec.chunk_size
             )
+            return dataclasses.replace(spec, ensemble_coeff=None, action_steps=steps)
         if self.ensemble_coeff is not None:
             return dataclasses.replace(spec, ensemble_coeff=self.ensemble_coeff, action_steps=1)
         return spec

@@ -28,7 +28,7 @@ import numpy as np
 
 from envs.scenes import SCENES, make_scene
 from experiments.cli import ControllerArgs, Flat, parse
-from skills.eval.rollout import CLOSED, hand_offset, target_body
+from skills.eval.rollout import CloseRecorder
 from wbc.teleop.experts.config import expert_config_for
 from wbc.teleop.experts.registry import make_expert
 from wbc.teleop.rollout import RolloutConfig, run_episode
@@ -67,24 +67,19 @@ class ExpertSuccessConfig:
 
 
 class CloseWatch:
-    """An operator that passes the expert's commands through and records the hand's offset from
-    the pick's target at the first gripper-close command (as `skills.eval.rollout` does for a
+    """The expert as an operator whose commands also feed a `CloseRecorder` (the hand's offset
+    from the pick's target at the first close, as `skills.eval.rollout` records it for a
     learned skill, so the two compare)."""
 
-    def __init__(self, expert, body: int | None):
-        self.expert, self.body = expert, body
-        self.offset: tuple[float, float] | None = None
-        self._was_open = True
+    def __init__(self, expert, closes: CloseRecorder):
+        self.expert, self.closes = expert, closes
 
     def reset(self, model, data):
         return self.expert.reset(model, data)
 
     def command(self, t, model, data):
         cmd = self.expert.command(t, model, data)
-        closing = float(cmd.gripper) >= CLOSED
-        if closing and self._was_open and self.offset is None and self.body is not None:
-            self.offset = hand_offset(model, data, self.body)
-        self._was_open = not closing
+        self.closes.update(cmd.gripper, model, data)
         return cmd
 
     @property
@@ -116,10 +111,11 @@ def success_rates(
         variant = scene.sample(seed, split)
         model, data = scene.build(variant)
         expert = make_expert(scene, variant, expert_cfg, seed=seed, controller=controller)
-        watch = CloseWatch(expert, target_body(model, variant))
+        closes = CloseRecorder(model, variant)
+        watch = CloseWatch(expert, closes)
         r = run_episode(scene, variant, model, data, controller, watch, None, RolloutConfig())
-        if watch.offset is not None:
-            offsets[bool(r.success)].append(watch.offset)
+        if closes.offset is not None:
+            offsets[bool(r.success)].append(closes.offset)
         ok += int(r.success)
         retries += r.retries
         diverged += int(r.diverged)

@@ -94,7 +94,8 @@ def replay(cfg: OpenLoopConfig) -> dict:
     val_fraction = _trained_on(run, data)
     if val_fraction is not None:
         train, val = split_episodes(eps, val_fraction)
-        groups = {"train": train, "val": [i for i in val if i not in set(train)]}
+        seen = set(train)  # a one-episode folder validates on its training episode
+        groups = {"train": train, "val": [i for i in val if i not in seen]}
     else:
         groups = {"": list(range(len(eps)))}
     picked = []

@@ -4,7 +4,7 @@ A failed episode (kept by collecting without `--only-success`) trains the end he
 frames teach "not done" and carry no action loss (`TrainArrays.imitate`). Drawn in proportion to
 their frames, failures can fill most of a batch: a trash set of 29 successes and 57 failures
 gave 70 % of the samples to them, so the end head never became sure enough to fire (τ 0.8 for
-10 predictions) and the action loss saw a third of the batch. A ground set of 113 successes and
+10 predictions) and the action loss saw 30 % of the batch. A ground set of 113 successes and
 30 failures (about 23 % of frames failed) kept the head both quiet and timely. So the share of
 failed frames in a batch is capped, whatever the dataset's ratio.
 """

@@ -7,8 +7,9 @@ Run on training episodes it measures the fit; on held-out ones, generalisation. 
 end-effector target is centimetres off on its own training demos cannot grasp, however it is
 evaluated closed loop.
 
-Each episode is replayed as deployed (`SkillRunner`: a chunk every step, temporal ensembling), and
-the newest chunk's first action is scored as well, so the ensembling's own lag shows separately.
+Each episode is replayed as deployed (`runtime.skill.ChunkExecutor`: a chunk every step, temporal
+ensembling), and the newest chunk's first action is scored as well, so the ensembling's own lag
+shows separately.
 Errors over the episode's last `final_seconds` (the descent and grasp of a demo that ends at the
 grasp) are reported apart from the whole episode's.
 """
@@ -21,7 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from skills.act.policy import SkillObservation, SkillRunner
+from runtime.skill import ChunkExecutor
+from skills.act.policy import SkillObservation
 from skills.data.episodes import EpisodeData
 from wbc.command import COMMAND_SIZE
 
@@ -99,15 +101,14 @@ def replay_episode(
     missing = [c for c in policy.cfg.cameras if c not in ep.images]
     if missing:
         raise ValueError(f"episode {name or '?'} lacks camera(s) {missing} the policy reads")
-    runner = SkillRunner(policy, ep.task_texts)
-    runner.reset()
+    executor = ChunkExecutor(policy.cfg.chunk_spec())  # the deployed chunking and ensembling
     deployed, newest, end_p = [], [], []
     for t in range(ep.length):
         obs = SkillObservation(
             images={c: ep.images[c][t] for c in policy.cfg.cameras}, qpos=ep.qpos[t]
         )
         chunk, end = policy(obs, ep.task_texts)
-        action, _, _ = runner.executor.step(lambda c=chunk, e=end: (c, e))
+        action, _, _ = executor.step(lambda c=chunk, e=end: (c, e))
         deployed.append(np.asarray(action))
         newest.append(np.asarray(chunk[0]))
         end_p.append(float(np.asarray(end)[0]))

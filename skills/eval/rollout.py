@@ -193,6 +193,35 @@ def other_bodies(model: mujoco.MjModel, variant: SceneVariant) -> list[int]:
             if b >= 0 and o.name != variant.target]  # fmt: skip
 
 
+class CloseRecorder:
+    """Where the hand was when the gripper was first commanded closed (>= `CLOSED` after an open
+    command), for a pick's target: fed every command a policy or an expert sends, so a learned
+    skill's grasps and the demonstrator's compare.
+
+    Attributes:
+      offset: (horizontal, vertical) [m] of the EE site from the target then (None: not yet, or
+        the variant's target is no movable object).
+      other: the EE site's horizontal distance [m] to the nearest other movable object then
+        (None: no such object).
+    """
+
+    def __init__(self, model: mujoco.MjModel, variant: SceneVariant):
+        self.target = target_body(model, variant)
+        self.others = other_bodies(model, variant) if self.target is not None else []
+        self.offset: tuple[float, float] | None = None
+        self.other: float | None = None
+        self._was_open = True
+
+    def update(self, gripper: float, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        """Feed one command's gripper value, with the state it is sent from."""
+        closing = float(gripper) >= CLOSED
+        if closing and self._was_open and self.offset is None and self.target is not None:
+            self.offset = hand_offset(model, data, self.target)
+            if self.others:
+                self.other = min(hand_offset(model, data, b)[0] for b in self.others)
+        self._was_open = not closing
+
+
 def run_closed_loop(
     scene: Scene,
     variant: SceneVariant,
@@ -241,9 +270,7 @@ def run_closed_loop(
         )  # fmt: skip
     end_probs, actions, frames = [], [], {}
     first_success, fired, reason = None, False, TIMEOUT
-    target = target_body(model, variant)
-    others = other_bodies(model, variant) if target is not None else []
-    was_open, close_offset, close_other = True, None, None
+    closes = CloseRecorder(model, variant)
     executed = 0  # decisions whose action ran for its hold steps
     for decision in range(n_decisions):
         t = decision / cfg.policy_hz
@@ -266,12 +293,7 @@ def run_closed_loop(
             reason = END_SIGNAL
             break
         actions.append(action)
-        closing = float(action[-1]) >= CLOSED
-        if closing and was_open and close_offset is None and target is not None:
-            close_offset = hand_offset(model, data, target)
-            if others:
-                close_other = min(hand_offset(model, data, b)[0] for b in others)
-        was_open = not closing
+        closes.update(action[-1], model, data)
         ctrl_cmd = action_to_command(action, limits)
         for _ in range(cfg.hold_steps):
             data.ctrl[:] = controller(data, ctrl_cmd)
@@ -301,8 +323,8 @@ def run_closed_loop(
         end_prob=np.asarray(end_probs, np.float32),
         actions=np.stack(actions) if actions else np.zeros((0, COMMAND_SIZE), np.float32),
         frames={k: np.stack(v) for k, v in frames.items()},
-        close_offset_m=close_offset,
-        close_other_m=close_other,
+        close_offset_m=closes.offset,
+        close_other_m=closes.other,
     )
 
 
