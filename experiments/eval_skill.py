@@ -173,7 +173,10 @@ def evaluate(cfg: EvalSkillConfig) -> dict[str, Any]:
     policy = load_policy(run, step=cfg.step)
     size = cfg.image_size or facts.image_size or 224
     policy_hz = cfg.policy_hz or getattr(policy, "fps", None) or facts.fps or 25.0
-    loop_cfg = ClosedLoopConfig(policy_hz=policy_hz, max_seconds=cfg.max_seconds)
+    loop_cfg = ClosedLoopConfig(
+        policy_hz=policy_hz, max_seconds=cfg.max_seconds,
+        privileged_target=policy.spec.proprio == "privileged",
+    )  # fmt: skip
     spec = cfg.chunk_spec(policy.cfg.chunk_spec())
     out = Path(cfg.out) if cfg.out else run / "eval" / task
     out.mkdir(parents=True, exist_ok=True)

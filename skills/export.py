@@ -248,7 +248,17 @@ def export_skill(
     commit: str | None = None,
 ) -> Manifest:
     """Export `policy` into `out_dir`; the golden pairs are `frames` (recorded episode frames,
-    whose resolution becomes the cameras' declared resolution)."""
+    whose resolution becomes the cameras' declared resolution).
+
+    Raises:
+      ValueError: a policy of proprio "privileged" (it reads the simulator's object position,
+        which no robot measures).
+    """
+    if policy.spec.proprio == "privileged":
+        raise ValueError(
+            "export_skill: the policy's proprio is 'privileged' (it reads the target's position "
+            "from the simulator, skills.data.privileged); such a policy cannot deploy"
+        )
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     cfg = policy.cfg

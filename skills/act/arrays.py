@@ -92,10 +92,16 @@ def episode_texts(episodes: Sequence[EpisodeData], n_texts: int) -> list[tuple[s
 
 
 def data_spec(
-    episodes: Sequence[EpisodeData], *, feature_dim: int, grid: tuple[int, int], text_dim: int
+    episodes: Sequence[EpisodeData],
+    *,
+    feature_dim: int,
+    grid: tuple[int, int],
+    text_dim: int,
+    privileged: bool = False,
 ) -> ACTSpec:
     """The policy's data spec: its state is `skills.data.proprio`'s kind for the episodes' qpos
-    width (our robot's recorded qpos -> "robot": no world position or yaw).
+    width (our robot's recorded qpos -> "robot": no world position or yaw); `privileged`: the
+    episodes carry the target's position (`skills.data.privileged.with_target`).
 
     Raises:
       ValueError: episodes of different qpos or action widths.
@@ -104,7 +110,7 @@ def data_spec(
     if len(widths) != 1:
         raise ValueError(f"episodes have different (qpos, action) widths: {sorted(widths)}")
     ((nq, na),) = widths
-    kind = proprio_kind(nq)
+    kind = "privileged" if privileged else proprio_kind(nq)
     return ACTSpec(
         state_dim=state_dim(kind, nq),
         action_dim=na,

@@ -15,9 +15,8 @@ import dataclasses
 import json
 from typing import Any, Literal
 
-from envs import robot
 from runtime.manifest import ChunkSpec
-from skills.data.proprio import Proprio, check_kind
+from skills.data.proprio import Proprio, check_kind, qpos_dim, state_dim
 from skills.encoders.layers import check_attention_impl
 
 
@@ -237,8 +236,9 @@ class ACTSpec:
       grid: (h, w) of the backbone's dense map.
       text_dim: D of the text embedding (0 without cross-attention).
       proprio: how the state comes from the recorded qpos (`skills.data.proprio`): "robot"
-        (`envs.robot.proprio_from_qpos` of our robot's 27-wide qpos: no world position or yaw)
-        or "qpos" (as recorded; the default, so specs written before the field load unchanged).
+        (`envs.robot.proprio_from_qpos` of our robot's 27-wide qpos: no world position or yaw),
+        "privileged" (that and the target's position: a simulator-only bound), or "qpos" (as
+        recorded; the default, so specs written before the field load unchanged).
     """
 
     state_dim: int
@@ -256,17 +256,17 @@ class ACTSpec:
             raise ValueError(f"ACTSpec.grid must be (h, w) >= 1, got {self.grid}")
         object.__setattr__(self, "grid", tuple(int(g) for g in self.grid))
         check_kind(self.proprio)
-        if self.proprio == "robot" and self.state_dim != robot.PROPRIO_SIZE:
+        if self.proprio != "qpos" and self.state_dim != state_dim(self.proprio, 0):
             raise ValueError(
-                f"ACTSpec.state_dim must be envs.robot.PROPRIO_SIZE={robot.PROPRIO_SIZE} with "
-                f"proprio 'robot', got {self.state_dim}"
+                f"ACTSpec.state_dim must be {state_dim(self.proprio, 0)} with proprio "
+                f"{self.proprio!r} (skills.data.proprio.state_dim), got {self.state_dim}"
             )
 
     @property
     def qpos_dim(self) -> int:
         """Width of the qpos the deployed policy takes (the full recorded robot qpos for
         "robot"; the state itself for "qpos")."""
-        return robot.RECORDED_QPOS if self.proprio == "robot" else self.state_dim
+        return qpos_dim(self.proprio, self.state_dim)
 
     def to_json(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -62,6 +62,8 @@ class TrainConfig:
         under a device call's time limit ends with a usable checkpoint instead of being killed.
       max_failed_share: at most this share of each batch comes from failed episodes (end-head
         negatives, `skills.act.sampling`); below it, they are drawn in proportion to their frames.
+      privileged_target: give the policy the target's position (`skills.data.privileged`):
+        a simulator-only bound on the grasp precision with perfect perception; not deployable.
     """
 
     steps: int = 100_000
@@ -82,6 +84,7 @@ class TrainConfig:
     devices: int = 1
     max_minutes: float | None = None
     max_failed_share: float = 0.25
+    privileged_target: bool = False
 
     def __post_init__(self):
         for name in (

@@ -72,6 +72,7 @@ from skills.act.trainable_backbone import calibrate_batchnorm
 from skills.data.chunks import flat_chunk_indices
 from skills.data.dataset import Dataset, recording_fps
 from skills.data.normalize import NormStats
+from skills.data.privileged import with_target
 from skills.encoders import params_fingerprint
 from skills.types import Metrics, Params
 
@@ -258,9 +259,14 @@ def train_end_to_end(
         dataset.paths, act_cfg.cameras, skip_corrupt=skip_corrupt
     )
     episodes = [dataset.episodes[i] for i in kept]
+    if cfg.privileged_target:
+        episodes = with_target(episodes)
     encoder = backbone.encoder
     grid = tuple(encoder.grid)
-    spec = data_spec(episodes, feature_dim=encoder.feature_dim, grid=grid, text_dim=0)
+    spec = data_spec(
+        episodes, feature_dim=encoder.feature_dim, grid=grid, text_dim=0,
+        privileged=cfg.privileged_target,
+    )  # fmt: skip
     train_eps, val_eps = split_episodes(episodes, cfg.val_fraction)
     saved = load_meta(run_dir)[0] if resume else None
     if saved is not None:  # the stats the policy was trained on

@@ -33,6 +33,7 @@ from skills.act.sampling import imitated_norm_stats, log_failed
 from skills.act.train import TrainConfig, fit, make_optimizer
 from skills.data.dataset import Dataset, recording_fps
 from skills.data.normalize import NormStats
+from skills.data.privileged import with_target
 
 
 def train_on_features(
@@ -75,12 +76,15 @@ def train_on_features(
     for path, why in skipped:
         log(f"skipped corrupt episode {path}: {why}")
     episodes = cached_episodes(dataset, cache)
+    if cfg.privileged_target:
+        episodes = with_target(episodes)
 
     spec = data_spec(
         episodes,
         feature_dim=backbone.encoder.feature_dim,
         grid=tuple(backbone.encoder.grid),
         text_dim=backbone.text_encoder.embed_dim if act_cfg.cross_attention else 0,
+        privileged=cfg.privileged_target,
     )
     train_eps, val_eps = split_episodes(episodes, cfg.val_fraction)
     if set(train_eps) == set(val_eps):

@@ -9,6 +9,10 @@ Two kinds, recorded in the policy's data spec (`skills.act.config.ACTSpec.propri
   in the scene it stood during the demos instead of what it sees.
 - "qpos": the recorded vector as is, for data of other robots (LeRobot datasets) whose layout
   we do not know; checkpoints from before the spec had the field were trained this way.
+- "privileged": "robot" plus the task target's position in the base's yaw frame (relative to
+  the trunk), read from a 30-wide vector (recorded qpos + the target's world position,
+  `skills.data.privileged`). A simulator-only bound on what imitation through the WBC reaches
+  when perception is perfect; such a policy cannot deploy (export refuses it).
 
 `proprio_kind` picks "robot" for vectors of the robot's recorded size, so a run never has to be
 told; the same function then builds the state at training, in the exported artifact's golden
@@ -24,8 +28,10 @@ import numpy as np
 
 from envs import robot
 
-Proprio = Literal["qpos", "robot"]
-PROPRIO_KINDS: tuple[str, ...] = ("qpos", "robot")
+Proprio = Literal["qpos", "robot", "privileged"]
+PROPRIO_KINDS: tuple[str, ...] = ("qpos", "robot", "privileged")
+TARGET_SIZE = 3  # the privileged target position appended to the recorded qpos
+PRIVILEGED_QPOS = robot.RECORDED_QPOS + TARGET_SIZE
 
 
 def proprio_kind(qpos_dim: int) -> Proprio:
@@ -41,7 +47,17 @@ def check_kind(kind: str) -> None:
 def state_dim(kind: str, qpos_dim: int) -> int:
     """S, the policy's state size, for recorded qpos of width `qpos_dim`."""
     check_kind(kind)
+    if kind == "privileged":
+        return robot.PROPRIO_SIZE + TARGET_SIZE
     return robot.PROPRIO_SIZE if kind == "robot" else int(qpos_dim)
+
+
+def qpos_dim(kind: str, state_dim: int) -> int:
+    """Width of the vector the policy takes for a state of `state_dim` (inverse of `state_dim`)."""
+    check_kind(kind)
+    if kind == "privileged":
+        return PRIVILEGED_QPOS
+    return robot.RECORDED_QPOS if kind == "robot" else int(state_dim)
 
 
 def state_from_qpos(qpos, kind: str):
@@ -49,7 +65,26 @@ def state_from_qpos(qpos, kind: str):
     check_kind(kind)
     if kind == "robot":
         return robot.proprio_from_qpos(qpos)
+    if kind == "privileged":
+        return privileged_state(qpos)
     return qpos
+
+
+def privileged_state(qpos):
+    """(..., PROPRIO_SIZE + 3): the robot's proprio and the target's offset from the trunk in the
+    trunk's yaw frame, of a (..., PRIVILEGED_QPOS) vector (recorded qpos, target world xyz)."""
+    xp = getattr(qpos, "__array_namespace__", lambda: np)()
+    if qpos.shape[-1] != PRIVILEGED_QPOS:
+        raise ValueError(
+            f"privileged proprio needs (..., {PRIVILEGED_QPOS}) (recorded qpos "
+            f"{robot.RECORDED_QPOS} + target xyz), got shape {qpos.shape}"
+        )
+    w, x, y, z = (qpos[..., 3 + i] for i in range(4))
+    yaw = xp.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    d = qpos[..., robot.RECORDED_QPOS :] - qpos[..., 0:3]
+    c, s = xp.cos(yaw), xp.sin(yaw)
+    local = xp.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1], d[..., 2]], -1)
+    return xp.concatenate([robot.proprio_from_qpos(qpos[..., : robot.RECORDED_QPOS]), local], -1)
 
 
 def episode_state(qpos: np.ndarray, kind: str) -> np.ndarray:

@@ -38,6 +38,7 @@ def episode_from_json(d: dict[str, Any]) -> ClosedLoopEpisode:
         actions=np.zeros((0, COMMAND_SIZE), np.float32),
         close_offset_m=None if d.get("close_offset_m") is None else tuple(d["close_offset_m"]),
         close_other_m=d.get("close_other_m"),
+        close_ahead_m=None if d.get("close_ahead_m") is None else tuple(d["close_ahead_m"]),
     )
 
 

@@ -33,6 +33,7 @@ from envs import robot
 from envs.scenes.base import Scene, SceneVariant
 from runtime.skill import hold_steps
 from skills.act.policy import SkillObservation
+from skills.data.privileged import target_position
 from skills.learned import action_to_command
 from wbc.command import COMMAND_SIZE, CommandLimits
 from wbc.task.config import FALL_HEIGHT, FALL_UPRIGHT
@@ -70,6 +71,8 @@ class ClosedLoopConfig:
       max_seconds: time limit (None: the scene's `episode_seconds`).
       settle_seconds: stand-still before the policy starts, as in collection.
       record_frames: keep every decision step's camera images (for videos and contact sheets).
+      privileged_target: append the target's spawn position to the qpos the policy gets (a
+        policy of proprio "privileged", `skills.data.privileged`).
     """
 
     control_hz: float = 50.0
@@ -77,6 +80,7 @@ class ClosedLoopConfig:
     max_seconds: float | None = None
     settle_seconds: float = 0.5
     record_frames: bool = False
+    privileged_target: bool = False
 
     def __post_init__(self):
         try:
@@ -112,6 +116,9 @@ class ClosedLoopEpisode:
       close_other_m: at that decision, the EE site's horizontal distance [m] to the nearest
         other movable object (a distractor), None without one: a close nearer to it than to the
         target went for the wrong object.
+      close_ahead_m: (forward, lateral) [m] of the target from the EE site at that decision, in
+        the trunk's yaw frame (+ forward: the hand stopped short; + lateral: target to the left),
+        which tells a depth error from a bearing error.
     """
 
     seed: int
@@ -126,6 +133,7 @@ class ClosedLoopEpisode:
     frames: Mapping[str, np.ndarray] = dataclasses.field(default_factory=dict)
     close_offset_m: tuple[float, float] | None = None
     close_other_m: float | None = None
+    close_ahead_m: tuple[float, float] | None = None
 
     @property
     def false_early_stop(self) -> bool:
@@ -157,6 +165,9 @@ class ClosedLoopEpisode:
             if self.close_offset_m is None
             else [round(float(x), 4) for x in self.close_offset_m],
             "close_other_m": None if self.close_other_m is None else round(self.close_other_m, 4),
+            "close_ahead_m": None
+            if self.close_ahead_m is None
+            else [round(float(x), 4) for x in self.close_ahead_m],
         }
 
 
@@ -186,6 +197,15 @@ def hand_offset(model: mujoco.MjModel, data: mujoco.MjData, body: int) -> tuple[
     return float(np.linalg.norm(d[:2])), float(d[2])
 
 
+def target_ahead(model: mujoco.MjModel, data: mujoco.MjData, body: int) -> tuple[float, float]:
+    """(forward, lateral) [m] of a body's position from the EE site, in the trunk's yaw frame."""
+    d = data.xpos[body] - data.site_xpos[model.site(robot.EE_SITE).id]
+    m = data.xmat[model.body(robot.TRUNK_BODY).id].reshape(3, 3)
+    yaw = math.atan2(m[1, 0], m[0, 0])
+    c, s = math.cos(yaw), math.sin(yaw)
+    return float(c * d[0] + s * d[1]), float(-s * d[0] + c * d[1])
+
+
 def other_bodies(model: mujoco.MjModel, variant: SceneVariant) -> list[int]:
     """Body ids of the variant's movable objects other than its target."""
     ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, o.name) for o in variant.objects]
@@ -203,6 +223,7 @@ class CloseRecorder:
         the variant's target is no movable object).
       other: the EE site's horizontal distance [m] to the nearest other movable object then
         (None: no such object).
+      ahead: (forward, lateral) [m] of the target from the EE site then (`target_ahead`).
     """
 
     def __init__(self, model: mujoco.MjModel, variant: SceneVariant):
@@ -210,6 +231,7 @@ class CloseRecorder:
         self.others = other_bodies(model, variant) if self.target is not None else []
         self.offset: tuple[float, float] | None = None
         self.other: float | None = None
+        self.ahead: tuple[float, float] | None = None
         self._was_open = True
 
     def update(self, gripper: float, model: mujoco.MjModel, data: mujoco.MjData) -> None:
@@ -217,6 +239,7 @@ class CloseRecorder:
         closing = float(gripper) >= CLOSED
         if closing and self._was_open and self.offset is None and self.target is not None:
             self.offset = hand_offset(model, data, self.target)
+            self.ahead = target_ahead(model, data, self.target)
             if self.others:
                 self.other = min(hand_offset(model, data, b)[0] for b in self.others)
         self._was_open = not closing
@@ -254,6 +277,8 @@ def run_closed_loop(
     trunk = robot.RobotIndex.from_model(model).trunk_body
 
     scene.reset(model, data, variant)
+    # where `skills.data.privileged` reads it at training: after the reset, before the settle
+    extra = target_position(model, data, variant) if cfg.privileged_target else np.zeros(0)
     controller.reset(model, data)
     policy.reset()
     hold = settle_command(scene, variant, model, data, controller)
@@ -282,7 +307,8 @@ def run_closed_loop(
         if cfg.record_frames:
             for k, img in rgb.items():
                 frames.setdefault(k, []).append(img)
-        obs = SkillObservation(images=rgb, qpos=data.qpos[qi].astype(np.float32))
+        qpos = np.concatenate([data.qpos[qi], extra]).astype(np.float32)
+        obs = SkillObservation(images=rgb, qpos=qpos)
         action, p, stop = policy.step(obs)
         action = np.asarray(action, np.float32)
         end_probs.append(float(p))
@@ -325,6 +351,7 @@ def run_closed_loop(
         frames={k: np.stack(v) for k, v in frames.items()},
         close_offset_m=closes.offset,
         close_other_m=closes.other,
+        close_ahead_m=closes.ahead,
     )
 
 

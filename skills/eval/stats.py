@@ -66,8 +66,9 @@ def summarize(episodes: Sequence[ClosedLoopEpisode]) -> dict[str, Any]:
 def close_offsets(episodes: Sequence[ClosedLoopEpisode]) -> dict[str, Any] | None:
     """Where the hand was when the policy first closed the gripper, relative to the target:
     the median horizontal and vertical offsets [m] over the episodes that closed, of successes
-    and of failures apart, and how many closes were nearer a distractor than the target (None:
-    no episode recorded one)."""
+    and of failures apart (with the median |forward| and |lateral| parts of the horizontal one
+    where recorded), and how many closes were nearer a distractor than the target (None: no
+    episode recorded one)."""
     closed = [e for e in episodes if e.close_offset_m is not None]
     if not closed:
         return None
@@ -76,8 +77,13 @@ def close_offsets(episodes: Sequence[ClosedLoopEpisode]) -> dict[str, Any] | Non
         if not eps:
             return None
         xy, z = np.array([e.close_offset_m for e in eps]).T
-        return {"n": len(eps), "xy": round(float(np.median(xy)), 4),
-                "z": round(float(np.median(z)), 4)}  # fmt: skip
+        out = {"n": len(eps), "xy": round(float(np.median(xy)), 4),
+               "z": round(float(np.median(z)), 4)}  # fmt: skip
+        ahead = np.array([e.close_ahead_m for e in eps if e.close_ahead_m is not None])
+        if len(ahead):
+            out["forward_abs"] = round(float(np.median(np.abs(ahead[:, 0]))), 4)
+            out["lateral_abs"] = round(float(np.median(np.abs(ahead[:, 1]))), 4)
+        return out
 
     wrong = [
         e for e in closed if e.close_other_m is not None and e.close_other_m < e.close_offset_m[0]

@@ -4,7 +4,9 @@ training-time `SkillPolicy` on every frame of a recorded episode, through the de
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import types
 
 import jax
 import numpy as np
@@ -190,3 +192,12 @@ def test_every_matmul_is_pinned_to_full_precision(exported):
                if "stablehlo.dot_general" in ln or "stablehlo.convolution" in ln]  # fmt: skip
         assert ops, name
         assert [op.strip()[:160] for op in ops if "HIGHEST" not in op] == [], name
+
+
+def test_a_privileged_policy_is_refused(exported, tmp_path):
+    policy, _, _, _ = exported
+    spec = dataclasses.replace(policy.spec, state_dim=robot.PROPRIO_SIZE + 3, proprio="privileged")
+    frames = sx.Frames(images={}, qpos=np.zeros((1, 30), np.float32), texts=())
+    with pytest.raises(ValueError, match="cannot deploy"):
+        sx.export_skill(types.SimpleNamespace(spec=spec, cfg=policy.cfg), tmp_path / "art", frames)
+    assert not (tmp_path / "art").exists()

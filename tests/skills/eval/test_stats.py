@@ -119,7 +119,7 @@ def test_the_hand_offset_is_read_from_the_target_body_of_a_pick_scene():
     import mujoco
 
     from envs.scenes import make_scene
-    from skills.eval.rollout import hand_offset, other_bodies, target_body
+    from skills.eval.rollout import hand_offset, other_bodies, target_ahead, target_body
 
     scene = make_scene("ground_grasp")
     variant = scene.sample(0, "id")
@@ -132,6 +132,19 @@ def test_the_hand_offset_is_read_from_the_target_body_of_a_pick_scene():
     ee = data.site_xpos[model.site("ee").id]
     assert xy == pytest.approx(float(np.linalg.norm((ee - data.xpos[body])[:2])))
     assert z == pytest.approx(float(ee[2] - data.xpos[body][2]))
+    # In the trunk's yaw frame: facing world +x, forward is +x; turned to face +y, it is +y.
+    d = data.xpos[body] - ee
+    assert target_ahead(model, data, body) == pytest.approx((d[0], d[1]), abs=2e-3)
+    root = model.jnt_qposadr[model.joint("root").id]
+    data.qpos[root : root + 3] = data.xpos[body] - (0.0, 0.8, 0.0)
+    data.qpos[root + 2] = 0.5
+    data.qpos[root + 3 : root + 7] = (np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4))
+    mujoco.mj_forward(model, data)
+    ee = data.site_xpos[model.site("ee").id]
+    fwd, lat = target_ahead(model, data, body)
+    d = data.xpos[body] - ee
+    assert (fwd, lat) == pytest.approx((d[1], -d[0]), abs=2e-3)
+    assert np.hypot(fwd, lat) == pytest.approx(hand_offset(model, data, body)[0])
     assert target_body(model, dataclasses.replace(variant, target="no_such_body")) is None
     others = other_bodies(model, variant)
     assert len(others) == len(variant.objects) - 1 and body not in others
