@@ -83,6 +83,7 @@ def replay(cfg: OpenLoopConfig) -> dict:
     from skills.act.policy import load_policy
     from skills.data.dataset import load_dataset
     from skills.data.episodes import read_episode
+    from skills.data.privileged import with_target
     from skills.eval.openloop import markdown, replay_episode, summarize
 
     run, data = Path(cfg.run), Path(cfg.data)
@@ -107,6 +108,8 @@ def replay(cfg: OpenLoopConfig) -> dict:
     for split, i in picked:
         path = dataset.paths[i]
         ep = read_episode(path)
+        if policy.spec.proprio == "privileged":  # the target's position, as training added it
+            (ep,) = with_target([ep])
         rec = replay_episode(
             policy, ep, name=path.name, split=split, final_seconds=cfg.final_seconds
         )

@@ -35,6 +35,8 @@ class TrainArrays:
       imitate: (N,) float32, 1 on frames of successful episodes, 0 on failed ones (None: all
         imitated). A failed episode teaches the end head what "not done" looks like (its end
         labels are all 0) but its actions are not imitated.
+      target: (N, 3) normalised task-target position of each frame for the localisation head
+        (`ACTConfig.target_weight`), or None.
     """
 
     features: Any
@@ -44,6 +46,7 @@ class TrainArrays:
     episode: Any
     text_emb: Any = None
     imitate: Any = None
+    target: Any = None
 
 
 def gather_batch(arrays: TrainArrays, frames, idx, is_pad) -> ACTBatch:
@@ -53,9 +56,10 @@ def gather_batch(arrays: TrainArrays, frames, idx, is_pad) -> ACTBatch:
         state=arrays.state[frames], features=arrays.features[frames], text_emb=text
     )
     imitate = None if arrays.imitate is None else arrays.imitate[frames]
+    target = None if arrays.target is None else arrays.target[frames]
     return ACTBatch(
         inputs=inputs, actions=arrays.action[idx], is_pad=is_pad, end=arrays.end[idx],
-        imitate=imitate,
+        imitate=imitate, target=target,
     )  # fmt: skip
 
 
@@ -128,9 +132,12 @@ def make_train_arrays(
     text_emb: np.ndarray | None,
     *,
     proprio: str,
+    target: np.ndarray | None = None,
 ) -> TrainArrays:
     """Host arrays of the dataset (features may be a memmap; they are not copied here); the
-    state is `proprio`'s vector of each frame's qpos (the spec's `proprio`)."""
+    state is `proprio`'s vector of each frame's qpos (the spec's `proprio`); `target` (N, 3)
+    the localisation head's positions [m] (`skills.data.privileged.target_offsets`), stored
+    standardised (training only: the deployed policy never reads them)."""
     lengths = [e.length for e in episodes]
     if features.shape[0] != sum(lengths):
         raise ValueError(f"features have {features.shape[0]} frames, episodes {sum(lengths)}")
@@ -147,7 +154,14 @@ def make_train_arrays(
         imitate=np.repeat(
             np.array([float(bool(e.success)) for e in episodes], np.float32), lengths
         ),
+        target=None if target is None else _standardised(np.asarray(target, np.float32)),
     )
+
+
+def _standardised(x: np.ndarray) -> np.ndarray:
+    if x.shape != (x.shape[0], 3):
+        raise ValueError(f"target positions must be (N, 3), got {x.shape}")
+    return ((x - x.mean(0)) / np.maximum(x.std(0), 1e-2)).astype(np.float32)
 
 
 def episode_frames(lengths: Sequence[int], eps: Sequence[int]) -> np.ndarray:

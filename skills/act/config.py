@@ -40,6 +40,10 @@ class ACTConfig:
       pre_norm: pre-norm blocks (LeRobot default False, i.e. post-norm as in DETR).
       kl_weight: weight of the KL term.
       end_weight: weight of the end-head BCE.
+      target_weight: weight of an auxiliary training loss (0: off, the paper's ACT): a head on
+        the encoder's state token predicts the task target's position in the trunk's yaw frame
+        (`skills.data.privileged`), taught from the simulator's state, so the encoder learns to
+        localise the object; the deployed policy never reads the head nor the position.
       cameras: camera names, in token order (head+wrist, head or wrist for the ablation).
       camera_embedding: add a learned per-camera embedding to the image tokens' positions
         (LeRobot has none: its cameras share one 2-D sinusoidal embedding).
@@ -93,6 +97,7 @@ class ACTConfig:
     pre_norm: bool = False
     kl_weight: float = 10.0
     end_weight: float = 1.0
+    target_weight: float = 0.0
     cameras: tuple[str, ...] = ("head", "wrist")
     camera_embedding: bool = True
     image_pos_embedding: Literal["sinusoidal", "learned"] = "sinusoidal"
@@ -141,7 +146,10 @@ class ACTConfig:
         need(
             0.0 <= self.map_dropout < 1.0, f"map_dropout must be in [0, 1), got {self.map_dropout}"
         )
-        need(self.kl_weight >= 0 and self.end_weight >= 0, "loss weights must be >= 0")
+        need(
+            min(self.kl_weight, self.end_weight, self.target_weight) >= 0,
+            "loss weights must be >= 0",
+        )
         need(
             isinstance(self.cameras, tuple) and len(self.cameras) >= 1,
             f"cameras must be a non-empty tuple, got {self.cameras!r}",

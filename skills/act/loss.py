@@ -1,6 +1,6 @@
 """The ACT objective: masked L1 on the action chunk, the CVAE's KL term, and the end-head BCE.
 
-`loss = l1 + kl_weight * kl + end_weight * bce`, with the L1 and BCE averaged over the chunk steps
+`loss = l1 + kl_weight * kl + end_weight * bce (+ target_weight * the localisation head's L1)`, with the L1 and BCE averaged over the chunk steps
 that lie inside the episode (LeRobot 0.6's masked mean). Validation (`act_eval_loss`) runs the
 policy as deployed: no dropout, no CVAE posterior (latent 0), so it measures what inference does.
 """
@@ -28,6 +28,8 @@ class ACTBatch:
       end: (B, k) float32 end labels (1 on the demo's last n frames).
       imitate: (B,) float32 weight of each sample's action terms (0: a failed episode, which
         trains the end head only); None: all 1.
+      target: (B, 3) normalised task-target position for the localisation head
+        (`ACTConfig.target_weight`), or None.
     """
 
     inputs: PolicyInputs
@@ -35,6 +37,16 @@ class ACTBatch:
     is_pad: jax.Array
     end: jax.Array
     imitate: jax.Array | None = None
+    target: jax.Array | None = None
+
+
+def _target_l1(aux, batch: ACTBatch) -> jax.Array | None:
+    """Mean L1 of the localisation head (None when the model or the batch has none)."""
+    if aux.get("target") is None:
+        return None
+    if batch.target is None:
+        raise ValueError("ACTConfig.target_weight > 0 needs the batch's target positions")
+    return jnp.mean(jnp.abs(aux["target"] - batch.target))
 
 
 def _chunk_terms(out, batch: ACTBatch) -> tuple[jax.Array, jax.Array, jax.Array]:
@@ -83,13 +95,12 @@ def act_loss(
     else:
         kl = jnp.zeros(())
     loss = l1 + cfg.kl_weight * kl + cfg.end_weight * bce
-    metrics = {
-        "train/loss": loss,
-        "train/l1": l1,
-        "train/kl": kl,
-        "train/end_bce": bce,
-        "train/end_acc": acc,
-    }
+    metrics = {"train/l1": l1, "train/kl": kl, "train/end_bce": bce, "train/end_acc": acc}
+    target_l1 = _target_l1(aux, batch)
+    if target_l1 is not None:
+        loss = loss + cfg.target_weight * target_l1
+        metrics["train/target_l1"] = target_l1
+    metrics["train/loss"] = loss
     return loss, metrics
 
 
@@ -99,11 +110,15 @@ def act_eval_loss(params: Params, batch: ACTBatch, *, model: ACT, cfg: ACTConfig
     Returns:
       "val/loss" (l1 + end_weight * bce), "val/l1", "val/end_bce", "val/end_acc".
     """
-    out, _ = model.apply({"params": params}, batch.inputs, train=False)
+    out, aux = model.apply({"params": params}, batch.inputs, train=False)
     l1, bce, acc = _chunk_terms(out, batch)
-    return {
+    metrics = {
         "val/loss": l1 + cfg.end_weight * bce,
         "val/l1": l1,
         "val/end_bce": bce,
         "val/end_acc": acc,
     }
+    target_l1 = _target_l1(aux, batch)
+    if target_l1 is not None:  # not in val/loss: it stays comparable with runs without the head
+        metrics["val/target_l1"] = target_l1
+    return metrics

@@ -118,7 +118,8 @@ class ACT(nn.Module):
         Returns:
           (ACTOutput, aux) with aux = {"mu", "log_sigma_x2": (B, latent) or None,
           "map": (B, n_cam, h / p, w / p, N) cross-attention map as the policy sees it (pooled by
-          p = `cfg.feature_pool`, before map dropout), or None}.
+          p = `cfg.feature_pool`, before map dropout), or None, "target": (B, 3) normalised
+          target position of the localisation head (`cfg.target_weight` > 0), or None}.
         """
         cfg, spec = self.cfg, self.spec
         dt = jnp.dtype(cfg.dtype)
@@ -217,6 +218,10 @@ class ACT(nn.Module):
             tokens = EncoderLayer(cfg, name=f"encoder_{i}")(tokens, pos, train=train)
         if cfg.pre_norm:
             tokens = nn.LayerNorm(dtype=dt, name="encoder_norm")(tokens)
+        target = None
+        if cfg.target_weight > 0:  # training-only localisation head (ACTConfig.target_weight)
+            t = nn.gelu(nn.Dense(d, dtype=dt, name="target_hidden")(tokens[:, 1]))
+            target = nn.Dense(3, name="target_head")(t).astype(jnp.float32)
 
         # ---- decoder ----------------------------------------------------------------------------
         query_pos = self.param("query_pos", nn.initializers.normal(1.0), (k, d)).astype(dt)[None]
@@ -226,7 +231,7 @@ class ACT(nn.Module):
         x = nn.LayerNorm(dtype=dt, name="decoder_norm")(x)
         out_actions = nn.Dense(spec.action_dim, name="action_head")(x).astype(jnp.float32)
         end_logits = nn.Dense(1, name="end_head")(x)[..., 0].astype(jnp.float32)
-        aux = {"mu": mu, "log_sigma_x2": log_sigma_x2, "map": attn_map}
+        aux = {"mu": mu, "log_sigma_x2": log_sigma_x2, "map": attn_map, "target": target}
         return ACTOutput(actions=out_actions, end_logits=end_logits), aux
 
 

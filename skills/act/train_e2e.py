@@ -72,7 +72,7 @@ from skills.act.trainable_backbone import calibrate_batchnorm
 from skills.data.chunks import flat_chunk_indices
 from skills.data.dataset import Dataset, recording_fps
 from skills.data.normalize import NormStats
-from skills.data.privileged import with_target
+from skills.data.privileged import target_offsets, with_target
 from skills.encoders import params_fingerprint
 from skills.types import Metrics, Params
 
@@ -276,7 +276,10 @@ def train_end_to_end(
             episodes, train_eps, proprio=spec.proprio, min_std=cfg.min_std
         )
     log_failed(episodes, cfg.max_failed_share, log)
-    arrays = make_train_arrays(episodes, images, norm_stats, None, proprio=spec.proprio)
+    target = target_offsets(episodes) if act_cfg.target_weight > 0 else None
+    arrays = make_train_arrays(
+        episodes, images, norm_stats, None, proprio=spec.proprio, target=target
+    )
     model = make_e2e_model(act_cfg, spec, encoder)
     params = {
         "backbone": backbone.params,

@@ -33,7 +33,7 @@ from skills.act.sampling import imitated_norm_stats, log_failed
 from skills.act.train import TrainConfig, fit, make_optimizer
 from skills.data.dataset import Dataset, recording_fps
 from skills.data.normalize import NormStats
-from skills.data.privileged import with_target
+from skills.data.privileged import target_offsets, with_target
 
 
 def train_on_features(
@@ -101,7 +101,10 @@ def train_on_features(
     if act_cfg.cross_attention:
         texts = episode_texts(episodes, act_cfg.n_texts)
         text_emb = np.stack([backbone.text_embeddings(t) for t in texts])  # (E, n_texts, D)
-    arrays = make_train_arrays(episodes, cache.features, norm_stats, text_emb, proprio=spec.proprio)
+    target = target_offsets(episodes) if act_cfg.target_weight > 0 else None
+    arrays = make_train_arrays(
+        episodes, cache.features, norm_stats, text_emb, proprio=spec.proprio, target=target
+    )
 
     model = make_act(act_cfg, spec)
     params = init_act(model, jax.random.key(cfg.seed))

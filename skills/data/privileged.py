@@ -6,6 +6,9 @@ perception's share of the grasp error from the imitation's and the WBC's. The po
 target's spawn position, the same at training (the scene rebuilt from each demo's seed and
 split) and in the closed-loop evaluation (`skills.eval.rollout`); a pick's target only moves once
 grasped, when the policy no longer needs it.
+
+`target_offsets` gives the same position as a training signal only, for the localisation head
+of `ACTConfig.target_weight`: the deployed policy then needs no simulator state.
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ import mujoco
 import numpy as np
 
 from skills.data.episodes import EpisodeData
-from skills.data.proprio import PRIVILEGED_QPOS
+from skills.data.proprio import PRIVILEGED_QPOS, TARGET_SIZE, privileged_state
 
 
 def target_position(model: mujoco.MjModel, data: mujoco.MjData, variant) -> np.ndarray:
@@ -69,3 +72,12 @@ def with_target(episodes: Sequence[EpisodeData]) -> list[EpisodeData]:
         qpos = np.concatenate([ep.qpos, np.broadcast_to(pos, (ep.length, 3))], axis=1)
         out.append(dataclasses.replace(ep, qpos=qpos.astype(np.float32)))
     return out
+
+
+def target_offsets(episodes: Sequence[EpisodeData]) -> np.ndarray:
+    """(N, 3) float32: each frame's target position in the trunk's yaw frame, relative to the
+    trunk (the last 3 entries of the "privileged" state), all episodes' frames concatenated."""
+    widened = with_target(episodes)
+    return np.concatenate(
+        [np.asarray(privileged_state(e.qpos.astype(np.float64)))[:, -TARGET_SIZE:] for e in widened]
+    ).astype(np.float32)

@@ -207,3 +207,45 @@ def test_failed_episodes_train_the_end_head_only(tiny):
     arrays = make_train_arrays(eps, feats, stats, None, proprio="robot")
     assert arrays.end[:12].sum() == eps[0].end.sum() > 0 and arrays.end[12:].sum() == 0
     np.testing.assert_array_equal(arrays.imitate, [1.0] * 12 + [0.0] * 12)
+
+
+def test_the_localisation_head_trains_and_leaves_the_actions_alone(tiny):
+    """`target_weight` adds a head on the encoder's state token: its L1 joins the training loss
+    (not val/loss, which stays comparable), a batch without targets is an error, and the
+    actions come from the same network, so the deployed chunk does not depend on the head."""
+    import optax
+
+    cfg, _, _ = tiny
+    head_cfg = dataclasses.replace(cfg, target_weight=2.0, dropout=0.0, use_vae=False)
+    model = make_act(head_cfg, SPEC)
+    params = init_act(model, jax.random.key(0))
+    assert params["target_head"]["kernel"].shape[-1] == 3
+    rng = np.random.default_rng(1)
+    batch = _batch(cfg, rng)
+    target = batch.inputs.state[:, :3] * 0.5  # learnable from the state token
+    batch = dataclasses.replace(batch, target=target)
+    key = jax.random.key(1)
+    loss, m = act_loss(params, batch, key, model=model, cfg=head_cfg)
+    rest = m["train/l1"] + head_cfg.kl_weight * m["train/kl"] + m["train/end_bce"]
+    assert float(loss) == pytest.approx(float(rest + 2.0 * m["train/target_l1"]), rel=1e-5)
+    v = act_eval_loss(params, batch, model=model, cfg=head_cfg)
+    assert float(v["val/loss"]) == pytest.approx(float(v["val/l1"] + v["val/end_bce"]), rel=1e-5)
+    with pytest.raises(ValueError, match="needs the batch's target"):
+        act_loss(params, dataclasses.replace(batch, target=None), key, model=model, cfg=head_cfg)
+
+    # Gradient steps on the head's loss alone lower it; the action head's weights get none.
+    opt = optax.adam(1e-2)
+    state = opt.init(params)
+
+    def head_loss(p):
+        _, aux = model.apply({"params": p}, batch.inputs, train=False)
+        return jnp.mean(jnp.abs(aux["target"] - target))
+
+    first = float(head_loss(params))
+    p = params
+    for _ in range(60):
+        g = jax.grad(head_loss)(p)
+        assert not np.any(np.asarray(g["action_head"]["kernel"]))
+        upd, state = opt.update(g, state, p)
+        p = optax.apply_updates(p, upd)
+    assert float(head_loss(p)) < 0.5 * first
