@@ -7,6 +7,7 @@ index. Figures come from ../shared/ROBOT_SPEC.md (sources cited in `assets/b1z1.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from pathlib import Path
 from typing import Literal
 
@@ -295,3 +296,95 @@ def _namespace(x):
     """The array API namespace of `x` (jax.numpy for jax arrays and tracers), numpy otherwise."""
     get = getattr(x, "__array_namespace__", None)
     return get() if get is not None else np
+
+
+HAND_SIZE = 3  # `hand_position`'s width
+
+
+@functools.lru_cache(maxsize=1)
+def arm_chain() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The trunk -> EE site chain of the robot model as constants: (offsets (n + 1, 3) [m] of
+    each arm body from its parent, then of the EE site from the last body; joint axes (n, 3);
+    the chain's joints' indices into the recorded qpos (n,)).
+
+    Raises:
+      ValueError: a body or site of the chain with a rotated frame or an offset hinge (the
+        forward kinematics of `hand_position` assumes neither; the model has neither).
+    """
+    model = load_model("full")
+    site = model.site(EE_SITE)
+    chain, b = [], int(site.bodyid[0])
+    while b != model.body(TRUNK_BODY).id:
+        chain.append(b)
+        b = int(model.body_parentid[b])
+    chain.reverse()
+    offsets, axes, cols = [], [], []
+    qpos_of = {n: 7 + i for i, n in enumerate((*LEG_JOINTS, *ARM_JOINTS, *FINGER_JOINTS))}
+    for b in chain:
+        if not np.allclose(model.body_quat[b], (1, 0, 0, 0)):
+            raise ValueError(f"arm_chain: body {model.body(b).name!r} has a rotated frame")
+        offsets.append(model.body_pos[b])
+        for j in np.flatnonzero(model.jnt_bodyid == b):
+            if model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE or np.any(model.jnt_pos[j]):
+                raise ValueError(f"arm_chain: joint {model.joint(j).name!r} is no centred hinge")
+            axes.append((len(offsets) - 1, model.jnt_axis[j]))
+            cols.append(qpos_of[model.joint(j).name])
+    if not np.allclose(site.quat, (1, 0, 0, 0)):
+        raise ValueError("arm_chain: the EE site has a rotated frame")
+    offsets.append(site.pos)
+    if [i for i, _ in axes] != list(range(1, len(axes) + 1)):
+        raise ValueError("arm_chain: expected one hinge per arm body after the arm base")
+    return np.array(offsets), np.array([a for _, a in axes]), np.array(cols)
+
+
+def hand_position(qpos):
+    """(..., HAND_SIZE) EE-site position [m] relative to the trunk, in the trunk's yaw frame
+    (gravity-aligned, heading with the trunk), from the recorded qpos (..., RECORDED_QPOS).
+
+    What a robot knows from its joint encoders and IMU (forward kinematics of the arm, then the
+    trunk's roll and pitch), so a policy may read it at deploy; in numpy or jax as the input
+    (`proprio_from_qpos`'s rule), so the exported skill computes it itself.
+    """
+    xp = _namespace(qpos)
+    qpos = xp.asarray(qpos)
+    offsets, axes, cols = arm_chain()
+    p = xp.zeros(qpos.shape[:-1] + (3,), qpos.dtype) + offsets[0]  # the arm base, no joint
+    rot = None
+    for i in range(len(axes)):
+        step = xp.asarray(offsets[i + 1], qpos.dtype)
+        p = p + (step if rot is None else (rot @ step[:, None])[..., 0])
+        r = _axis_rotation(xp, axes[i], qpos[..., cols[i]])
+        rot = r if rot is None else rot @ r
+    for off in offsets[len(axes) + 1 :]:  # the gripper body and the EE site: no more joints
+        p = p + (rot @ xp.asarray(off, qpos.dtype)[:, None])[..., 0]
+    w, x, y, z = (qpos[..., 3 + i] for i in range(4))
+    n2 = w * w + x * x + y * y + z * z
+    trunk = _quat_matrix(xp, w, x, y, z, n2)  # world <- trunk
+    yaw = xp.arctan2(2.0 * (w * z + x * y), n2 - 2.0 * (y * y + z * z))
+    c, s = xp.cos(yaw), xp.sin(yaw)
+    world = (trunk @ p[..., None])[..., 0]
+    return xp.stack([c * world[..., 0] + s * world[..., 1],
+                     -s * world[..., 0] + c * world[..., 1], world[..., 2]], axis=-1)  # fmt: skip
+
+
+def _axis_rotation(xp, axis: np.ndarray, angle):
+    """(..., 3, 3) rotation by `angle` about a unit axis (Rodrigues)."""
+    c, s = xp.cos(angle), xp.sin(angle)
+    ax, ay, az = (float(a) for a in axis)
+    t = 1.0 - c
+    rows = [
+        [c + ax * ax * t, ax * ay * t - az * s, ax * az * t + ay * s],
+        [ay * ax * t + az * s, c + ay * ay * t, ay * az * t - ax * s],
+        [az * ax * t - ay * s, az * ay * t + ax * s, c + az * az * t],
+    ]
+    return xp.stack([xp.stack(r, axis=-1) for r in rows], axis=-2)
+
+
+def _quat_matrix(xp, w, x, y, z, n2):
+    """(..., 3, 3) rotation of the (unnormalised) quaternion (w, x, y, z) with |q|^2 = n2."""
+    rows = [
+        [1 - 2 * (y * y + z * z) / n2, 2 * (x * y - w * z) / n2, 2 * (x * z + w * y) / n2],
+        [2 * (x * y + w * z) / n2, 1 - 2 * (x * x + z * z) / n2, 2 * (y * z - w * x) / n2],
+        [2 * (x * z - w * y) / n2, 2 * (y * z + w * x) / n2, 1 - 2 * (x * x + y * y) / n2],
+    ]
+    return xp.stack([xp.stack(r, axis=-1) for r in rows], axis=-2)

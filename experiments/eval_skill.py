@@ -157,6 +157,7 @@ def evaluate(cfg: EvalSkillConfig) -> dict[str, Any]:
     from envs.render import CameraConfig, CameraRenderer
     from envs.scenes import SCENES, make_scene
     from skills.act.policy import SkillRunner, load_policy
+    from skills.data.proprio import is_privileged
     from skills.eval.media import contact_sheet, require_video_writer, write_video
     from skills.eval.rollout import ClosedLoopConfig, run_closed_loop
     from skills.eval.stats import markdown_table, summarize
@@ -175,7 +176,7 @@ def evaluate(cfg: EvalSkillConfig) -> dict[str, Any]:
     policy_hz = cfg.policy_hz or getattr(policy, "fps", None) or facts.fps or 25.0
     loop_cfg = ClosedLoopConfig(
         policy_hz=policy_hz, max_seconds=cfg.max_seconds,
-        privileged_target=policy.spec.proprio == "privileged",
+        privileged_target=is_privileged(policy.spec.proprio),
     )  # fmt: skip
     spec = cfg.chunk_spec(policy.cfg.chunk_spec())
     out = Path(cfg.out) if cfg.out else run / "eval" / task

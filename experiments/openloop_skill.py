@@ -108,7 +108,9 @@ def replay(cfg: OpenLoopConfig) -> dict:
     for split, i in picked:
         path = dataset.paths[i]
         ep = read_episode(path)
-        if policy.spec.proprio == "privileged":  # the target's position, as training added it
+        if policy.spec.proprio.startswith(
+            "privileged"
+        ):  # the target's position, as training added it
             (ep,) = with_target([ep])
         rec = replay_episode(
             policy, ep, name=path.name, split=split, final_seconds=cfg.final_seconds

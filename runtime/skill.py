@@ -22,7 +22,8 @@ fail to reset the count. Without ensembling, each executed step's end probabilit
 
 `SKILL_FILE` (skill.json, one of the artifact's hashed files) says what the manifest cannot:
 the proprio kind of the `proprio` input ("robot": `envs.robot.proprio_from_qpos`, built here from
-a driver's `RobotState` by `proprio_from_state`; "qpos": a raw vector of another robot) and the
+a driver's `RobotState` by `proprio_from_state`; "robot_hand": that and `envs.robot.hand_position`;
+"qpos": a raw vector of another robot) and the
 rate the skill acts at (`fps`: one action per recorded frame of its training data; hold each
 action for `hold_steps(fps, control_hz)` control steps). Artifacts without it read as
 ("qpos", fps unknown).
@@ -85,10 +86,22 @@ def qpos_from_state(state: RobotState) -> np.ndarray:
     return np.concatenate([pos, np.asarray(state.base_quat, np.float64), joints, grip])
 
 
-def proprio_from_state(state: RobotState) -> np.ndarray:
-    """(envs.robot.PROPRIO_SIZE,) float32 proprio of a driver's measurement: the same
-    `envs.robot.proprio_from_qpos` the policy was trained on (it ignores the root position)."""
-    return np.asarray(robot.proprio_from_qpos(qpos_from_state(state)), np.float32)
+# The proprio kinds a RobotState gives (`skills.data.proprio`), with their widths.
+STATE_PROPRIO = {"robot": robot.PROPRIO_SIZE, "robot_hand": robot.PROPRIO_SIZE + robot.HAND_SIZE}
+
+
+def proprio_from_state(state: RobotState, kind: str = "robot") -> np.ndarray:
+    """(STATE_PROPRIO[kind],) float32 proprio of a driver's measurement: the same
+    `envs.robot.proprio_from_qpos` the policy was trained on (it ignores the root position),
+    and for "robot_hand" the hand's position from the arm's forward kinematics
+    (`envs.robot.hand_position`)."""
+    if kind not in STATE_PROPRIO:
+        raise ValueError(f"proprio kind must be one of {sorted(STATE_PROPRIO)}, got {kind!r}")
+    qpos = qpos_from_state(state)
+    parts = [robot.proprio_from_qpos(qpos)]
+    if kind == "robot_hand":
+        parts.append(robot.hand_position(qpos))
+    return np.concatenate(parts).astype(np.float32)
 
 
 def read_skill_info(artifact: Artifact) -> dict:
@@ -101,8 +114,9 @@ def read_skill_info(artifact: Artifact) -> dict:
         info.update(json.loads((artifact.directory / SKILL_FILE).read_text()))
     except (OSError, ValueError) as e:
         raise ArtifactError(where, "(file)", f"cannot read: {e}") from e
-    if info["proprio"] not in ("qpos", "robot"):
-        raise ArtifactError(where, "proprio", f"must be 'qpos' or 'robot', got {info['proprio']!r}")
+    kinds = ("qpos", *STATE_PROPRIO)
+    if info["proprio"] not in kinds:
+        raise ArtifactError(where, "proprio", f"must be one of {kinds}, got {info['proprio']!r}")
     fps = info["fps"]
     if fps is not None and not (isinstance(fps, int | float) and fps > 0):
         raise ArtifactError(where, "fps", f"must be a positive rate or null, got {fps!r}")
@@ -174,10 +188,11 @@ class ArtifactSkill:
         self.proprio_kind: str = info["proprio"]
         self.fps: float | None = None if info["fps"] is None else float(info["fps"])
         self.proprio_dim = int(specs[PROPRIO].shape[1])
-        if self.proprio_kind == "robot" and self.proprio_dim != robot.PROPRIO_SIZE:
+        width = STATE_PROPRIO.get(self.proprio_kind)
+        if width is not None and self.proprio_dim != width:
             raise ArtifactError(
                 where, f"functions.{CHUNK_FN}.inputs.{PROPRIO}",
-                f"proprio 'robot' is {robot.PROPRIO_SIZE} wide, the input is {self.proprio_dim}",
+                f"proprio {self.proprio_kind!r} is {width} wide, the input is {self.proprio_dim}",
             )  # fmt: skip
         self._text_emb: np.ndarray | None = None
         self._tokenizer: ClipTokenizer | None = None
@@ -224,12 +239,12 @@ class ArtifactSkill:
 
     def proprio(self, state: RobotState) -> np.ndarray:
         """The `proprio` input of a driver's measurement (`proprio_from_state`)."""
-        if self.proprio_kind != "robot":
+        if self.proprio_kind not in STATE_PROPRIO:
             raise ValueError(
                 f"{self.artifact.directory}: this skill takes a raw 'qpos' proprio of another "
                 "robot, which a RobotState does not give; pass the vector to `step` yourself"
             )
-        return proprio_from_state(state)
+        return proprio_from_state(state, self.proprio_kind)
 
     def predict(self, images: Mapping[str, np.ndarray], proprio: np.ndarray) -> Chunk:
         """One chunk: actions (k, A) and end probabilities (k,) from uint8 camera images."""

@@ -254,9 +254,9 @@ def export_skill(
       ValueError: a policy of proprio "privileged" (it reads the simulator's object position,
         which no robot measures).
     """
-    if policy.spec.proprio == "privileged":
+    if policy.spec.proprio.startswith("privileged"):
         raise ValueError(
-            "export_skill: the policy's proprio is 'privileged' (it reads the target's position "
+            f"export_skill: the policy's proprio is {policy.spec.proprio!r} (it reads the target's position "
             "from the simulator, skills.data.privileged); such a policy cannot deploy"
         )
     out = Path(out_dir)

@@ -18,7 +18,7 @@ from skills.act.loss import ACTBatch
 from skills.act.model import PolicyInputs
 from skills.data.episodes import EpisodeData
 from skills.data.normalize import NormStats
-from skills.data.proprio import episode_state, proprio_kind, state_dim
+from skills.data.proprio import episode_state, proprio_kind, state_dim, with_hand
 
 
 @struct.dataclass
@@ -102,10 +102,12 @@ def data_spec(
     grid: tuple[int, int],
     text_dim: int,
     privileged: bool = False,
+    hand: bool = False,
 ) -> ACTSpec:
     """The policy's data spec: its state is `skills.data.proprio`'s kind for the episodes' qpos
     width (our robot's recorded qpos -> "robot": no world position or yaw); `privileged`: the
-    episodes carry the target's position (`skills.data.privileged.with_target`).
+    episodes carry the target's position (`skills.data.privileged.with_target`); `hand`: the
+    state also reads the hand's position (`skills.data.proprio.with_hand`).
 
     Raises:
       ValueError: episodes of different qpos or action widths.
@@ -115,6 +117,8 @@ def data_spec(
         raise ValueError(f"episodes have different (qpos, action) widths: {sorted(widths)}")
     ((nq, na),) = widths
     kind = "privileged" if privileged else proprio_kind(nq)
+    if hand:
+        kind = with_hand(kind)
     return ACTSpec(
         state_dim=state_dim(kind, nq),
         action_dim=na,

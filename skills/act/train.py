@@ -64,6 +64,8 @@ class TrainConfig:
         negatives, `skills.act.sampling`); below it, they are drawn in proportion to their frames.
       privileged_target: give the policy the target's position (`skills.data.privileged`):
         a simulator-only bound on the grasp precision with perfect perception; not deployable.
+      hand_position: the state also reads the EE site's position relative to the trunk, from
+        the arm's forward kinematics (`envs.robot.hand_position`; deployable).
     """
 
     steps: int = 100_000
@@ -85,6 +87,7 @@ class TrainConfig:
     max_minutes: float | None = None
     max_failed_share: float = 0.25
     privileged_target: bool = False
+    hand_position: bool = False
 
     def __post_init__(self):
         for name in (

@@ -266,6 +266,7 @@ def train_end_to_end(
     spec = data_spec(
         episodes, feature_dim=encoder.feature_dim, grid=grid, text_dim=0,
         privileged=cfg.privileged_target,
+        hand=cfg.hand_position,
     )  # fmt: skip
     train_eps, val_eps = split_episodes(episodes, cfg.val_fraction)
     saved = load_meta(run_dir)[0] if resume else None

@@ -85,6 +85,7 @@ def train_on_features(
         grid=tuple(backbone.encoder.grid),
         text_dim=backbone.text_encoder.embed_dim if act_cfg.cross_attention else 0,
         privileged=cfg.privileged_target,
+        hand=cfg.hand_position,
     )
     train_eps, val_eps = split_episodes(episodes, cfg.val_fraction)
     if set(train_eps) == set(val_eps):

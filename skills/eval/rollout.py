@@ -72,7 +72,7 @@ class ClosedLoopConfig:
       settle_seconds: stand-still before the policy starts, as in collection.
       record_frames: keep every decision step's camera images (for videos and contact sheets).
       privileged_target: append the target's spawn position to the qpos the policy gets (a
-        policy of proprio "privileged", `skills.data.privileged`).
+        policy of a "privileged" proprio, `skills.data.privileged`).
     """
 
     control_hz: float = 50.0

@@ -83,3 +83,30 @@ def test_bad_shapes_name_the_layout():
         robot.proprio_from_qpos(np.zeros(6))
     with pytest.raises(ValueError, match=r"qvel must be \(\.\.\., 26\)"):
         robot.proprio_from_qpos(np.zeros(27), np.zeros(25))
+
+
+def test_hand_position_is_mujocos_ee_site_in_the_trunk_yaw_frame(model):
+    """`hand_position` (the arm's forward kinematics in numpy or jax) against MuJoCo's own
+    kinematics at random root poses and joint angles."""
+    data = mujoco.MjData(model)
+    qi, _ = robot_state_index(model)
+    rng = np.random.default_rng(0)
+    trunk, site = model.body(robot.TRUNK_BODY).id, model.site(robot.EE_SITE).id
+    for _ in range(20):
+        data.qpos[:] = model.qpos0
+        data.qpos[qi[:3]] = rng.normal(size=3)
+        quat = rng.normal(size=4)
+        data.qpos[qi[3:7]] = quat / np.linalg.norm(quat)
+        data.qpos[qi[7:]] += rng.uniform(-0.8, 0.8, size=len(qi) - 7)
+        mujoco.mj_kinematics(model, data)
+        rel = data.site_xpos[site] - data.xpos[trunk]
+        w, x, y, z = data.qpos[qi[3:7]]
+        yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        c, s = np.cos(yaw), np.sin(yaw)
+        want = (c * rel[0] + s * rel[1], -s * rel[0] + c * rel[1], rel[2])
+        q = data.qpos[qi].copy()
+        np.testing.assert_allclose(robot.hand_position(q), want, atol=1e-9)
+        got = jax.jit(robot.hand_position)(jnp.asarray(q, jnp.float32))
+        np.testing.assert_allclose(np.asarray(got), want, atol=1e-5)
+    batch = np.stack([data.qpos[qi]] * 3)
+    assert robot.hand_position(batch).shape == (3, robot.HAND_SIZE)

@@ -216,6 +216,17 @@ def test_proprio_from_a_drivers_state_is_the_training_proprio():
         proprio_from_state(state), robot.proprio_from_qpos(recorded), atol=1e-6
     )
     assert proprio_from_state(state).shape == (robot.PROPRIO_SIZE,)
+    # "robot_hand": the hand's position from the arm's kinematics, where the sim puts the EE
+    # site (relative to the trunk, in its yaw frame).
+    hand = proprio_from_state(state, "robot_hand")[robot.PROPRIO_SIZE :]
+    rel = d.site_xpos[m.site(robot.EE_SITE).id] - d.xpos[idx.trunk_body]
+    w, x, y, z = d.qpos[r + 3 : r + 7]
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    c, s = np.cos(yaw), np.sin(yaw)
+    np.testing.assert_allclose(hand, (c * rel[0] + s * rel[1], -s * rel[0] + c * rel[1], rel[2]),
+                               atol=1e-5)  # fmt: skip
+    with pytest.raises(ValueError, match="proprio kind must be one of"):
+        proprio_from_state(state, "privileged")
 
 
 def test_skill_file_sets_the_proprio_kind_and_rate(tmp_path):
@@ -236,6 +247,12 @@ def test_skill_file_sets_the_proprio_kind_and_rate(tmp_path):
     art = load(_artifact(tmp_path / "c", _spec(), skill=robot_info))
     with pytest.raises(ArtifactError, match="proprio 'robot' is 22 wide, the input is 2"):
         ArtifactSkill(art, "x")
+    hand_info = json.dumps({"proprio": "robot_hand", "fps": 25.0})
+    art = load(_artifact(tmp_path / "h", _spec(), skill=hand_info))
+    with pytest.raises(ArtifactError, match="proprio 'robot_hand' is 25 wide, the input is 2"):
+        ArtifactSkill(art, "x")
     art = load(_artifact(tmp_path / "d", _spec(), skill=json.dumps({"proprio": "joints"})))
-    with pytest.raises(ArtifactError, match="skill.json: proprio: must be 'qpos' or 'robot'"):
+    with pytest.raises(
+        ArtifactError, match=r"skill.json: proprio: must be one of \('qpos', 'robot'"
+    ):
         ArtifactSkill(art, "x")

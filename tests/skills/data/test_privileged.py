@@ -108,3 +108,23 @@ def test_episodes_that_cannot_rebuild_their_target_are_named():
     wide = dataclasses.replace(_episode("ground_grasp", 3), qpos=np.zeros((3, 30), np.float32))
     with pytest.raises(ValueError, match="qpos width 30"):
         with_target([wide])
+
+
+def test_hand_kinds_append_the_forward_kinematics():
+    from skills.data.proprio import qpos_dim, state_dim, with_hand
+
+    q = _qpos(0.3, [1.0, 2.0, 0.5], [2.0, 2.5, 0.1])
+    hand = robot.hand_position(q[: robot.RECORDED_QPOS])
+    s = state_from_qpos(q, "privileged_hand")
+    np.testing.assert_allclose(s[:-3], privileged_state(q), atol=1e-6)
+    np.testing.assert_allclose(s[-3:], hand, atol=1e-6)
+    r = state_from_qpos(q[: robot.RECORDED_QPOS], "robot_hand")
+    np.testing.assert_allclose(r[-3:], hand, atol=1e-6)
+    assert len(s) == state_dim("privileged_hand", 0) == robot.PROPRIO_SIZE + 6
+    assert len(r) == state_dim("robot_hand", 0) == robot.PROPRIO_SIZE + 3
+    assert qpos_dim("robot_hand", 25) == robot.RECORDED_QPOS
+    assert qpos_dim("privileged_hand", 28) == PRIVILEGED_QPOS
+    assert with_hand("robot") == with_hand("robot_hand") == "robot_hand"
+    assert with_hand("privileged") == "privileged_hand"
+    with pytest.raises(ValueError, match="needs our robot's qpos"):
+        with_hand("qpos")
