@@ -36,7 +36,7 @@ from skills.act.config import ACTConfig, ACTSpec
 from skills.act.features import make_feature_fn
 from skills.act.model import PolicyInputs, init_act, make_act
 from skills.data.normalize import NormStats
-from skills.data.proprio import state_from_qpos
+from skills.data.proprio import episode_state
 from skills.types import Params
 
 
@@ -92,29 +92,29 @@ def make_infer_fn(
     backbone: Backbone,
     norm_stats: Mapping[str, NormStats],
     cfg: ACTConfig,
-    *,
-    proprio: str,
 ):
-    """Pure `(params, enc_params, images, qpos, text_emb) -> (actions (k, A), end_prob (k,))`.
+    """Pure `(params, enc_params, images, state, text_emb) -> (actions (k, A), end_prob (k,))`.
 
     `images` is a tuple of (H, W, 3) uint8 arrays in `cfg.cameras` order; cameras of one size go
-    through the backbone as one batch. `qpos` is the full recorded qpos; the state is
-    `skills.data.proprio.state_from_qpos(qpos, proprio)`. `text_emb` is (n_texts, D) or None.
+    through the backbone as one batch. `state` is the policy state of the full recorded qpos,
+    `skills.data.proprio.episode_state` (the spec's kind), built on the host in float64 as the
+    training arrays, the exported skill's golden inputs and the runtime's `proprio_from_state`
+    build it: a float32 trace of the arm's kinematics ("robot_hand") differs by ~1e-7 m, which
+    the network turns into more than the export's 1e-5 parity. `text_emb` is (n_texts, D) or None.
     """
     feature_fn = make_feature_fn(backbone.encoder)
     feats_dtype = feature_dtype(backbone)
     s_mean, s_std = jnp.asarray(norm_stats["state"].mean), jnp.asarray(norm_stats["state"].std)
     a_mean, a_std = jnp.asarray(norm_stats["action"].mean), jnp.asarray(norm_stats["action"].std)
 
-    def infer(params, enc_params, images, qpos, text_emb):
+    def infer(params, enc_params, images, state, text_emb):
         enc_params = jax.lax.stop_gradient(enc_params)
         if len({im.shape for im in images}) == 1:
             feats = feature_fn(enc_params, jnp.stack(images))  # (n_cam, h, w, C)
         else:
             feats = jnp.concatenate([feature_fn(enc_params, im[None]) for im in images])
         feats = feats.astype(feats_dtype)  # as training saw them (`feature_dtype`)
-        state = state_from_qpos(qpos.astype(jnp.float32), proprio)
-        state = (state - s_mean) / s_std
+        state = (state.astype(jnp.float32) - s_mean) / s_std
         inputs = PolicyInputs(
             state=state[None],
             features=feats[None],
@@ -172,7 +172,7 @@ class SkillPolicy:
                 f"backbone gives ({backbone.encoder.feature_dim}, {backbone.encoder.grid}) features,"
                 f" the policy was built for ({spec.feature_dim}, {spec.grid})"
             )
-        fn = make_infer_fn(self.model, backbone, self.norm_stats, act_cfg, proprio=spec.proprio)
+        fn = make_infer_fn(self.model, backbone, self.norm_stats, act_cfg)
         if max_traces is not None:
             import chex
 
@@ -218,8 +218,9 @@ class SkillPolicy:
                 f"recorded qpos; proprio {self.spec.proprio!r})"
             )
         images = tuple(np.asarray(obs.images[c], np.uint8) for c in self.cfg.cameras)
+        state = episode_state(qpos[None], self.spec.proprio)[0]
         actions, end = self._infer(
-            self.params, self.backbone.params, images, qpos, self._texts(texts)
+            self.params, self.backbone.params, images, state, self._texts(texts)
         )
         return np.asarray(actions), np.asarray(end)
 
