@@ -358,13 +358,19 @@ def hand_position(qpos):
     for off in offsets[len(axes) + 1 :]:  # the gripper body and the EE site: no more joints
         p = p + (rot @ xp.asarray(off, qpos.dtype)[:, None])[..., 0]
     w, x, y, z = (qpos[..., 3 + i] for i in range(4))
-    n2 = w * w + x * x + y * y + z * z
-    trunk = _quat_matrix(xp, w, x, y, z, n2)  # world <- trunk
-    yaw = xp.arctan2(2.0 * (w * z + x * y), n2 - 2.0 * (y * y + z * z))
+    trunk = _quat_matrix(xp, w, x, y, z, w * w + x * x + y * y + z * z)  # world <- trunk
+    return to_yaw_frame(qpos, (trunk @ p[..., None])[..., 0])
+
+
+def to_yaw_frame(qpos, vec):
+    """(..., 3) world-frame vectors `vec` in the trunk's yaw frame (gravity-aligned, heading
+    with the trunk; the root quaternion of the recorded qpos (..., >= 7)); numpy or jax."""
+    xp = _namespace(qpos)
+    w, x, y, z = (qpos[..., 3 + i] for i in range(4))
+    yaw = xp.arctan2(2.0 * (w * z + x * y), w * w + x * x - y * y - z * z)
     c, s = xp.cos(yaw), xp.sin(yaw)
-    world = (trunk @ p[..., None])[..., 0]
-    return xp.stack([c * world[..., 0] + s * world[..., 1],
-                     -s * world[..., 0] + c * world[..., 1], world[..., 2]], axis=-1)  # fmt: skip
+    return xp.stack([c * vec[..., 0] + s * vec[..., 1],
+                     -s * vec[..., 0] + c * vec[..., 1], vec[..., 2]], axis=-1)  # fmt: skip
 
 
 def _axis_rotation(xp, axis: np.ndarray, angle):

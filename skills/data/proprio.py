@@ -101,11 +101,7 @@ def privileged_state(qpos):
             f"privileged proprio needs (..., {PRIVILEGED_QPOS}) (recorded qpos "
             f"{robot.RECORDED_QPOS} + target xyz), got shape {qpos.shape}"
         )
-    w, x, y, z = (qpos[..., 3 + i] for i in range(4))
-    yaw = xp.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    d = qpos[..., robot.RECORDED_QPOS :] - qpos[..., 0:3]
-    c, s = xp.cos(yaw), xp.sin(yaw)
-    local = xp.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1], d[..., 2]], -1)
+    local = robot.to_yaw_frame(qpos, qpos[..., robot.RECORDED_QPOS :] - qpos[..., 0:3])
     return xp.concatenate([robot.proprio_from_qpos(qpos[..., : robot.RECORDED_QPOS]), local], -1)
 
 
