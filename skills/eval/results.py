@@ -38,6 +38,8 @@ CELL_LABELS: dict[str, str] = {
     "dinov2_frozen": "frozen DINOv2 features (no text)",
     "clip_xattn_head": "CLIP-ACT, head camera only",
     "clip_xattn_wrist": "CLIP-ACT, wrist camera only",
+    "clip_xattn_target": "CLIP-ACT + training-only localisation head (`--act.target-weight`)",
+    "clip_xattn_privileged": "CLIP-ACT given the target's position (privileged bound, sim only)",
 }
 
 
