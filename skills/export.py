@@ -57,6 +57,7 @@ from runtime.skill import (
     TOKENS,
 )
 from runtime.tokenizer import VOCAB_FILE
+from skills.act.features import resize_unit
 from skills.act.model import PolicyInputs
 from skills.act.policy import SkillPolicy, feature_dtype
 from skills.data.proprio import episode_state
@@ -107,11 +108,7 @@ def make_chunk_fn(policy: SkillPolicy):
     feats_dtype = feature_dtype(policy.backbone)
 
     def features(enc_params, images):  # (B, H, W, 3) in [0, 1] -> (B, h, w, C)
-        if images.shape[1:3] != (size, size):  # the resize of `features.preprocess_images`
-            images = jax.image.resize(
-                images, (images.shape[0], size, size, 3), "bilinear", antialias=True
-            )
-        return encoder(enc_params, images)
+        return encoder(enc_params, resize_unit(images, size))  # as `SkillPolicy` does
 
     def chunk(params, inputs):
         enc_params = unflatten(params, "image")

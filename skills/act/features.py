@@ -40,7 +40,11 @@ CACHE_VERSION = 1
 
 def preprocess_images(images: jax.Array, size: int) -> jax.Array:
     """uint8 RGB (B, H, W, 3) -> float32 (B, size, size, 3) in [0, 1] (bilinear, antialiased)."""
-    x = images.astype(jnp.float32) / 255.0
+    return resize_unit(images.astype(jnp.float32) / 255.0, size)
+
+
+def resize_unit(x: jax.Array, size: int) -> jax.Array:
+    """float32 (B, H, W, 3) in [0, 1] -> (B, size, size, 3), the resize of `preprocess_images`."""
     if x.shape[1:3] != (size, size):
         x = jax.image.resize(x, (x.shape[0], size, size, 3), "bilinear", antialias=True)
     return x

@@ -33,7 +33,7 @@ from runtime.skill import ChunkExecutor, hold_steps, qpos_from_state
 from skills.act.backbone import Backbone, backbone_from_meta
 from skills.act.checkpoint import CheckpointError, check_params_match, load_checkpoint
 from skills.act.config import ACTConfig, ACTSpec
-from skills.act.features import make_feature_fn
+from skills.act.features import resize_unit
 from skills.act.model import PolicyInputs, init_act, make_act
 from skills.data.normalize import NormStats
 from skills.data.proprio import episode_state
@@ -87,6 +87,12 @@ def feature_dtype(backbone: Backbone) -> Any:
     return jnp.float32 if backbone.trained else jnp.float16
 
 
+def unit_image(rgb) -> np.ndarray:
+    """(H, W, 3) uint8 RGB -> float32 in [0, 1], on the host (`runtime.policy.camera_input`'s
+    arithmetic for the cameras' mean 0 and std 1)."""
+    return np.asarray(rgb, np.uint8).astype(np.float32) / 255.0
+
+
 def make_infer_fn(
     model: Any,
     backbone: Backbone,
@@ -95,14 +101,17 @@ def make_infer_fn(
 ):
     """Pure `(params, enc_params, images, state, text_emb) -> (actions (k, A), end_prob (k,))`.
 
-    `images` is a tuple of (H, W, 3) uint8 arrays in `cfg.cameras` order; cameras of one size go
-    through the backbone as one batch. `state` is the policy state of the full recorded qpos,
-    `skills.data.proprio.episode_state` (the spec's kind), built on the host in float64 as the
-    training arrays, the exported skill's golden inputs and the runtime's `proprio_from_state`
-    build it: a float32 trace of the arm's kinematics ("robot_hand") differs by ~1e-7 m, which
-    the network turns into more than the export's 1e-5 parity. `text_emb` is (n_texts, D) or None.
+    `images` is a tuple of (H, W, 3) float32 arrays in [0, 1] (`unit_image`) in `cfg.cameras`
+    order; cameras of one size go through the backbone as one batch. `state` is the policy state
+    of the full recorded qpos, `skills.data.proprio.episode_state` (the spec's kind). Both are
+    built on the host, exactly as the exported skill receives them (`runtime.policy.camera_input`,
+    `runtime.skill.proprio_from_state`): a uint8 -> float conversion inside the jitted graph is
+    fused and rewritten by XLA (x / 255 as x * (1 / 255)), which moved the backbone's features by
+    ~1e-5 and, through their float16 cast, the end probability past the export's parity check.
+    `text_emb` is (n_texts, D) or None.
     """
-    feature_fn = make_feature_fn(backbone.encoder)
+    encoder = backbone.encoder
+    feature_fn = lambda p, x: encoder(p, resize_unit(x, encoder.cfg.image_size))  # noqa: E731
     feats_dtype = feature_dtype(backbone)
     s_mean, s_std = jnp.asarray(norm_stats["state"].mean), jnp.asarray(norm_stats["state"].std)
     a_mean, a_std = jnp.asarray(norm_stats["action"].mean), jnp.asarray(norm_stats["action"].std)
@@ -217,7 +226,7 @@ class SkillPolicy:
                 f"qpos has shape {qpos.shape}, expected ({self.spec.qpos_dim},) (the full "
                 f"recorded qpos; proprio {self.spec.proprio!r})"
             )
-        images = tuple(np.asarray(obs.images[c], np.uint8) for c in self.cfg.cameras)
+        images = tuple(unit_image(obs.images[c]) for c in self.cfg.cameras)
         state = episode_state(qpos[None], self.spec.proprio)[0]
         actions, end = self._infer(
             self.params, self.backbone.params, images, state, self._texts(texts)
