@@ -105,9 +105,9 @@ def make_infer_fn(
     order; cameras of one size go through the backbone as one batch. `state` is the policy state
     of the full recorded qpos, `skills.data.proprio.episode_state` (the spec's kind). Both are
     built on the host, exactly as the exported skill receives them (`runtime.policy.camera_input`,
-    `runtime.skill.proprio_from_state`): a uint8 -> float conversion inside the jitted graph is
-    fused and rewritten by XLA (x / 255 as x * (1 / 255)), which moved the backbone's features by
-    ~1e-5 and, through their float16 cast, the end probability past the export's parity check.
+    `runtime.skill.proprio_from_state`): with the uint8 -> float conversion inside the jitted
+    graph (fused there by XLA) the backbone's features came out ~1e-5 off the host-converted
+    ones, and through their float16 cast the end probability past the export's parity check.
     `text_emb` is (n_texts, D) or None.
     """
     encoder = backbone.encoder
