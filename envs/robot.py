@@ -373,6 +373,8 @@ def to_yaw_frame(qpos, vec):
                      -s * vec[..., 0] + c * vec[..., 1], vec[..., 2]], axis=-1)  # fmt: skip
 
 
+# `envs.math` has both rotations, but the runtime may import no module of ours but this one
+# (tests/runtime/test_imports.py), so the arm's kinematics carry their own two.
 def _axis_rotation(xp, axis: np.ndarray, angle):
     """(..., 3, 3) rotation by `angle` about a unit axis (Rodrigues)."""
     c, s = xp.cos(angle), xp.sin(angle)

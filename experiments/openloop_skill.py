@@ -84,6 +84,7 @@ def replay(cfg: OpenLoopConfig) -> dict:
     from skills.data.dataset import load_dataset
     from skills.data.episodes import read_episode
     from skills.data.privileged import with_target
+    from skills.data.proprio import is_privileged
     from skills.eval.openloop import markdown, replay_episode, summarize
 
     run, data = Path(cfg.run), Path(cfg.data)
@@ -108,9 +109,7 @@ def replay(cfg: OpenLoopConfig) -> dict:
     for split, i in picked:
         path = dataset.paths[i]
         ep = read_episode(path)
-        if policy.spec.proprio.startswith(
-            "privileged"
-        ):  # the target's position, as training added it
+        if is_privileged(policy.spec.proprio):  # the target's position, as training added it
             (ep,) = with_target([ep])
         rec = replay_episode(
             policy, ep, name=path.name, split=split, final_seconds=cfg.final_seconds

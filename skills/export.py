@@ -60,7 +60,7 @@ from runtime.tokenizer import VOCAB_FILE
 from skills.act.features import resize_unit
 from skills.act.model import PolicyInputs
 from skills.act.policy import SkillPolicy, feature_dtype
-from skills.data.proprio import episode_state
+from skills.data.proprio import episode_state, is_privileged
 from skills.encoders.tokenizer import DEFAULT_BPE_PATH
 
 PLATFORMS = ("cpu", "cuda")
@@ -248,13 +248,13 @@ def export_skill(
     whose resolution becomes the cameras' declared resolution).
 
     Raises:
-      ValueError: a policy of proprio "privileged" (it reads the simulator's object position,
+      ValueError: a policy of a "privileged" proprio (it reads the simulator's object position,
         which no robot measures).
     """
-    if policy.spec.proprio.startswith("privileged"):
+    if is_privileged(policy.spec.proprio):
         raise ValueError(
-            f"export_skill: the policy's proprio is {policy.spec.proprio!r} (it reads the target's position "
-            "from the simulator, skills.data.privileged); such a policy cannot deploy"
+            f"export_skill: the policy's proprio is {policy.spec.proprio!r} (it reads the "
+            "target's position from the simulator, skills.data.privileged); it cannot deploy"
         )
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -245,8 +245,9 @@ class ACTSpec:
       text_dim: D of the text embedding (0 without cross-attention).
       proprio: how the state comes from the recorded qpos (`skills.data.proprio`): "robot"
         (`envs.robot.proprio_from_qpos` of our robot's 27-wide qpos: no world position or yaw),
-        "privileged" (that and the target's position: a simulator-only bound), or "qpos" (as
-        recorded; the default, so specs written before the field load unchanged).
+        "privileged" (that and the target's position: a simulator-only bound), either with
+        "_hand" (and the hand's position), or "qpos" (as recorded; the default, so specs
+        written before the field load unchanged).
     """
 
     state_dim: int
@@ -272,8 +273,8 @@ class ACTSpec:
 
     @property
     def qpos_dim(self) -> int:
-        """Width of the qpos the deployed policy takes (the full recorded robot qpos for
-        "robot"; the state itself for "qpos")."""
+        """Width of the qpos the policy takes (`skills.data.proprio.qpos_dim`: the full recorded
+        robot qpos, with the target's position for the privileged kinds; the state for "qpos")."""
         return qpos_dim(self.proprio, self.state_dim)
 
     def to_json(self) -> dict[str, Any]:

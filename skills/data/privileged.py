@@ -19,6 +19,7 @@ from collections.abc import Sequence
 import mujoco
 import numpy as np
 
+from envs import robot
 from skills.data.episodes import EpisodeData
 from skills.data.proprio import PRIVILEGED_QPOS, TARGET_SIZE, privileged_state
 
@@ -62,22 +63,25 @@ def with_target(episodes: Sequence[EpisodeData]) -> list[EpisodeData]:
                 f"privileged target: episode {i} has no task/seed (task {ep.task!r}, seed "
                 f"{ep.seed}); the scene cannot be rebuilt"
             )
-        if ep.qpos.shape[1] + 3 != PRIVILEGED_QPOS:
+        if ep.qpos.shape[1] != robot.RECORDED_QPOS:
             raise ValueError(
                 f"privileged target: episode {i} has qpos width {ep.qpos.shape[1]}, expected "
-                f"our robot's {PRIVILEGED_QPOS - 3}"
+                f"our robot's {robot.RECORDED_QPOS}"
             )
         scene = scenes.setdefault(ep.task, make_scene(ep.task))
         pos = spawn_position(scene, ep.seed, ep.split)
-        qpos = np.concatenate([ep.qpos, np.broadcast_to(pos, (ep.length, 3))], axis=1)
+        qpos = np.concatenate([ep.qpos, np.broadcast_to(pos, (ep.length, TARGET_SIZE))], axis=1)
         out.append(dataclasses.replace(ep, qpos=qpos.astype(np.float32)))
     return out
 
 
 def target_offsets(episodes: Sequence[EpisodeData]) -> np.ndarray:
     """(N, 3) float32: each frame's target position in the trunk's yaw frame, relative to the
-    trunk (the last 3 entries of the "privileged" state), all episodes' frames concatenated."""
-    widened = with_target(episodes)
+    trunk (the last 3 entries of the "privileged" state), all episodes' frames concatenated.
+    Episodes `with_target` already widened (a privileged run) are read as they are, not rebuilt."""
+    widened = episodes
+    if any(e.qpos.shape[1] != PRIVILEGED_QPOS for e in episodes):
+        widened = with_target(episodes)
     return np.concatenate(
         [np.asarray(privileged_state(e.qpos.astype(np.float64)))[:, -TARGET_SIZE:] for e in widened]
     ).astype(np.float32)

@@ -30,6 +30,7 @@ import mujoco
 import numpy as np
 
 from envs import robot
+from envs.math import yaw_of_mat
 from envs.scenes.base import Scene, SceneVariant
 from runtime.skill import hold_steps
 from skills.act.policy import SkillObservation
@@ -200,8 +201,7 @@ def hand_offset(model: mujoco.MjModel, data: mujoco.MjData, body: int) -> tuple[
 def target_ahead(model: mujoco.MjModel, data: mujoco.MjData, body: int) -> tuple[float, float]:
     """(forward, lateral) [m] of a body's position from the EE site, in the trunk's yaw frame."""
     d = data.xpos[body] - data.site_xpos[model.site(robot.EE_SITE).id]
-    m = data.xmat[model.body(robot.TRUNK_BODY).id].reshape(3, 3)
-    yaw = math.atan2(m[1, 0], m[0, 0])
+    yaw = float(yaw_of_mat(data.xmat[model.body(robot.TRUNK_BODY).id].reshape(3, 3)))
     c, s = math.cos(yaw), math.sin(yaw)
     return float(c * d[0] + s * d[1]), float(-s * d[0] + c * d[1])
 

@@ -128,3 +128,12 @@ def test_hand_kinds_append_the_forward_kinematics():
     assert with_hand("privileged") == "privileged_hand"
     with pytest.raises(ValueError, match="needs our robot's qpos"):
         with_hand("qpos")
+
+
+def test_target_offsets_read_widened_episodes_as_they_are():
+    from skills.data.privileged import target_offsets
+
+    eps = [_episode("ground_grasp", 7), _episode("ground_grasp", 8, t=2)]
+    offsets = target_offsets(eps)
+    assert offsets.shape == (5, 3)
+    np.testing.assert_array_equal(target_offsets(with_target(eps)), offsets)
