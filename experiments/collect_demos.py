@@ -68,6 +68,8 @@ class CollectConfig:
       max_minutes: start no episode after this many minutes (None: run all `episodes`); the
         summary's `episodes_run` counts the episodes started, so parallel workers on a machine
         with a time limit each end with a complete summary.
+      pause_before_close: [s] the pick experts hold the hand still on the object this long
+        before closing (`ExpertConfig.pause_before_close`; 0: the close follows the approach).
       control: the low-level controller; its arm residual gain defaults to
         `DEMO_ARM_RESIDUAL_GAIN` (the IK arm alone, under the policy's legs).
     """
@@ -83,6 +85,7 @@ class CollectConfig:
     sheet_episodes: int = 4
     progress: bool = True
     max_minutes: float | None = None
+    pause_before_close: float = 0.0
     control: Annotated[ControllerArgs, Flat] = ControllerArgs()
 
     def __post_init__(self):
@@ -129,7 +132,9 @@ def collect(cfg: CollectConfig) -> dict:
     scene = make_scene(cfg.task)
     gain = cfg.control.gain(demo=True)
     controller = cfg.control.make(demo=True)
-    expert_cfg = expert_config_for(controller)  # commands in the controller's frame
+    expert_cfg = dataclasses.replace(  # commands in the controller's frame
+        expert_config_for(controller), pause_before_close=cfg.pause_before_close
+    )
     out = cfg.out_dir
     out.mkdir(parents=True, exist_ok=True)
     rollout_cfg = RolloutConfig(record_hz=cfg.record_hz)
@@ -185,6 +190,7 @@ def collect(cfg: CollectConfig) -> dict:
         "split": cfg.split,
         "controller": cfg.control.controller,
         "arm_residual_gain": gain,
+        "pause_before_close": cfg.pause_before_close,
         "episodes_run": n_run,
         "episodes_written": len(written),
         "expert_success_rate": round(n_success / max(n_run, 1), 3),

@@ -28,7 +28,7 @@ import numpy as np
 
 from envs.scenes import SCENES, make_scene
 from experiments.cli import ControllerArgs, Flat, parse
-from skills.eval.rollout import CloseRecorder
+from skills.eval.closes import CloseRecorder, close_timing
 from wbc.teleop.experts.config import expert_config_for
 from wbc.teleop.experts.registry import make_expert
 from wbc.teleop.rollout import RolloutConfig, run_episode
@@ -44,6 +44,8 @@ class ExpertSuccessConfig:
       episodes: episodes per task and split (seeds seed..seed+N-1).
       seed: the first seed (e.g. 100000: the skills' evaluation seeds).
       out: folder of `expert_success.json` (None: $OUT, else the current folder).
+      pause_before_close: [s] the pick experts' still hand before the close
+        (`ExpertConfig.pause_before_close`).
       control: the low-level controller (`--controller --checkpoint --arm-residual-gain`).
     """
 
@@ -52,6 +54,7 @@ class ExpertSuccessConfig:
     episodes: int = 10
     seed: int = 0
     out: Path | None = None
+    pause_before_close: float = 0.0
     control: Annotated[ControllerArgs, Flat] = ControllerArgs(controller="decoupled")
 
     def __post_init__(self):
@@ -79,7 +82,7 @@ class CloseWatch:
 
     def command(self, t, model, data):
         cmd = self.expert.command(t, model, data)
-        self.closes.update(cmd.gripper, model, data)
+        self.closes.update(cmd.gripper, model, data, t)
         return cmd
 
     @property
@@ -96,17 +99,25 @@ def _median_xy(offsets: list[tuple[float, float]]) -> float | None:
 
 
 def success_rates(
-    task: str, split: str, episodes: int, control: ControllerArgs, first_seed: int = 0
+    task: str,
+    split: str,
+    episodes: int,
+    control: ControllerArgs,
+    first_seed: int = 0,
+    pause_before_close: float = 0.0,
 ) -> dict:
     scene = make_scene(task)
     gain = control.gain(demo=True)
     controller = control.make(demo=True)
-    expert_cfg = expert_config_for(controller)  # commands in the controller's frame
+    expert_cfg = dataclasses.replace(  # commands in the controller's frame
+        expert_config_for(controller), pause_before_close=pause_before_close
+    )
     ok = retries = diverged = 0
     fails = []
     timeouts, failed_checks, pushed, cut_in = Counter(), Counter(), Counter(), Counter()
     t0 = time.perf_counter()
     offsets: dict[bool, list[tuple[float, float]]] = {True: [], False: []}
+    timings: dict[bool, Counter] = {True: Counter(), False: Counter()}
     for seed in range(first_seed, first_seed + episodes):
         variant = scene.sample(seed, split)
         model, data = scene.build(variant)
@@ -116,6 +127,7 @@ def success_rates(
         r = run_episode(scene, variant, model, data, controller, watch, None, RolloutConfig())
         if closes.offset is not None:
             offsets[bool(r.success)].append(closes.offset)
+            timings[bool(r.success)][close_timing(closes.nearest_before, closes.nearest_after)] += 1
         ok += int(r.success)
         retries += r.retries
         diverged += int(r.diverged)
@@ -134,6 +146,7 @@ def success_rates(
         "split": split,
         "controller": control.controller,
         "arm_residual_gain": gain,
+        "pause_before_close": pause_before_close,
         "success": ok,
         "episodes": episodes,
         "retries": retries,
@@ -153,6 +166,8 @@ def success_rates(
             "success": _median_xy(offsets[True]),
             "failure": _median_xy(offsets[False]),
         },  # fmt: skip
+        # The hand's approach around that close (`skills.eval.closes.close_timing`).
+        "close_timing": {"success": dict(timings[True]), "failure": dict(timings[False])},
         "wall_s": round(time.perf_counter() - t0, 1),
     }
 
@@ -162,7 +177,9 @@ def main(argv: list[str] | None = None) -> list[dict]:
     rows = []
     for task in cfg.tasks:
         for split in cfg.splits:
-            row = success_rates(task, split, cfg.episodes, cfg.control, cfg.seed)
+            row = success_rates(
+                task, split, cfg.episodes, cfg.control, cfg.seed, cfg.pause_before_close
+            )
             rows.append(row)
             print(json.dumps(row), flush=True)
     cfg.out_dir.mkdir(parents=True, exist_ok=True)

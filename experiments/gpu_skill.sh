@@ -12,7 +12,8 @@
 #            each collecting `--only-success` I.D. episodes for COLLECT_MIN minutes (seeds 1000 +
 #            worker * 1000, never the evaluation's 100000+); merged into $WORK/<task>/demos.
 #            ONLY_SUCCESS=0 keeps failed episodes too (end-head negatives; training caps their
-#            share of a batch, `--train.max-failed-share`).
+#            share of a batch, `--train.max-failed-share`). COLLECT_ARGS adds flags to every
+#            worker, e.g. COLLECT_ARGS="--pause-before-close 0.5".
 #   train    RUNS: `task:name:preset` each, trained at once on the one GPU (TRAIN_ARGS_<name>
 #            adds flags, e.g. TRAIN_ARGS_paper="--act.dtype bfloat16"), each for TRAIN_MIN minutes
 #            of training loop (`--train.max-minutes`); run folder $WORK/<task>/runs/<name>.
@@ -20,7 +21,7 @@
 #   eval     EVALS: `task:name` (a run of the train phase) or a skill folder (e.g.
 #            checkpoints/skills/ground_grasp); each split (id, ood) of EVAL_EPISODES episodes is cut
 #            into EVAL_SHARDS seed ranges run as parallel processes, then merged
-#            (`python -m skills.eval.merge`).
+#            (`python -m skills.eval.merge`). EVAL_SPLITS="id" runs one split only.
 # $OUT gets summary.json (phase exit codes and wall times) and results.tar.gz (collection
 # summaries, training configs, metrics, loss plots and logs, eval.json / EVAL.md / contact sheets);
 # demonstrations, features and checkpoints stay on the machine (a paper-sized policy is 161 MB).
@@ -39,6 +40,7 @@ EVALS=${EVALS:-ground_grasp:paper}
 EVAL_EPISODES=${EVAL_EPISODES:-20}
 EVAL_SHARDS=${EVAL_SHARDS:-4}
 EVAL_S=${EVAL_S:-300}
+EVAL_SPLITS=${EVAL_SPLITS:-id ood}
 WORK=${WORK:-/tmp/skill-work}
 export OUT PYTHONUNBUFFERED=1 MUJOCO_GL=egl PYOPENGL_PLATFORM=egl
 mkdir -p "$OUT" "$WORK/results"
@@ -61,7 +63,8 @@ if has collect; then
     for w in $(seq 0 $((${workers[$i]:-${workers[0]}} - 1))); do
       JAX_PLATFORMS=cpu timeout $(python3 -c "print(int($COLLECT_MIN * 60 + 120))") \
         python3 experiments/collect_demos.py --task "$task" --episodes 1000 --split id \
-        $only_success --image-size 128 --seed $((1000 + w * 1000)) --max-minutes "$COLLECT_MIN" \
+        $only_success ${COLLECT_ARGS:-} --image-size 128 --seed $((1000 + w * 1000)) \
+        --max-minutes "$COLLECT_MIN" \
         --out "$WORK/$task/parts/$w" --no-progress >"$WORK/$task/parts/collect_$w.log" 2>&1 &
     done
   done
@@ -160,7 +163,7 @@ if has eval; then
   pids=()
   for spec in $EVALS; do
     eval_target "$spec"
-    for split in id ood; do
+    for split in $EVAL_SPLITS; do
       for s in $(seq 0 $((EVAL_SHARDS - 1))); do
         n=$((EVAL_EPISODES - s * per < per ? EVAL_EPISODES - s * per : per))
         [ "$n" -gt 0 ] || continue

@@ -23,6 +23,10 @@ from skills.eval.stats import markdown_table, summarize
 from wbc.command import COMMAND_SIZE
 
 
+def _pair(v) -> tuple[float, float] | None:
+    return None if v is None else (float(v[0]), float(v[1]))
+
+
 def episode_from_json(d: dict[str, Any]) -> ClosedLoopEpisode:
     """An episode of an eval.json (its per-step arrays are not stored: empty)."""
     solved = d["first_success_s"] == 0.0 or d["end_reason"] == SOLVED_AT_START
@@ -39,6 +43,8 @@ def episode_from_json(d: dict[str, Any]) -> ClosedLoopEpisode:
         close_offset_m=None if d.get("close_offset_m") is None else tuple(d["close_offset_m"]),
         close_other_m=d.get("close_other_m"),
         close_ahead_m=None if d.get("close_ahead_m") is None else tuple(d["close_ahead_m"]),
+        close_nearest_before=_pair(d.get("close_nearest_before")),
+        close_nearest_after=_pair(d.get("close_nearest_after")),
     )
 
 

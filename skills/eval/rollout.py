@@ -30,11 +30,11 @@ import mujoco
 import numpy as np
 
 from envs import robot
-from envs.math import yaw_of_mat
 from envs.scenes.base import Scene, SceneVariant
 from runtime.skill import hold_steps
 from skills.act.policy import SkillObservation
 from skills.data.privileged import target_position
+from skills.eval.closes import CloseRecorder, close_timing
 from skills.learned import action_to_command
 from wbc.command import COMMAND_SIZE, CommandLimits
 from wbc.task.config import FALL_HEIGHT, FALL_UPRIGHT
@@ -120,6 +120,9 @@ class ClosedLoopEpisode:
       close_ahead_m: (forward, lateral) [m] of the target from the EE site at that decision, in
         the trunk's yaw frame (+ forward: the hand stopped short; + lateral: target to the left),
         which tells a depth error from a bearing error.
+      close_nearest_before, close_nearest_after: (distance [m], seconds from the close) of the
+        hand's nearest approach to the target with the jaws open before the first close, and in
+        the second after it (`CloseRecorder`; `close_timing` reads them).
     """
 
     seed: int
@@ -135,6 +138,13 @@ class ClosedLoopEpisode:
     close_offset_m: tuple[float, float] | None = None
     close_other_m: float | None = None
     close_ahead_m: tuple[float, float] | None = None
+    close_nearest_before: tuple[float, float] | None = None
+    close_nearest_after: tuple[float, float] | None = None
+
+    @property
+    def close_timing(self) -> str | None:
+        """ "on_time", "late", "early" or "missed" (`close_timing`); None without a close."""
+        return close_timing(self.close_nearest_before, self.close_nearest_after)
 
     @property
     def false_early_stop(self) -> bool:
@@ -169,7 +179,14 @@ class ClosedLoopEpisode:
             "close_ahead_m": None
             if self.close_ahead_m is None
             else [round(float(x), 4) for x in self.close_ahead_m],
+            "close_nearest_before": _rounded(self.close_nearest_before),
+            "close_nearest_after": _rounded(self.close_nearest_after),
+            "close_timing": self.close_timing,
         }
+
+
+def _rounded(pair: tuple[float, float] | None) -> list[float] | None:
+    return None if pair is None else [round(float(x), 4) for x in pair]
 
 
 def fallen(model: mujoco.MjModel, data: mujoco.MjData, trunk_body: int) -> bool:
@@ -177,72 +194,6 @@ def fallen(model: mujoco.MjModel, data: mujoco.MjData, trunk_body: int) -> bool:
     del model
     z_axis_up = float(data.xmat[trunk_body].reshape(3, 3)[2, 2])
     return bool(data.xpos[trunk_body][2] < FALL_HEIGHT or z_axis_up < FALL_UPRIGHT)
-
-
-CLOSED = 0.5  # a gripper command at or above this is "close" (the WBC's gripper is 0 open, 1 shut)
-
-
-def target_body(model: mujoco.MjModel, variant: SceneVariant) -> int | None:
-    """The body id of the variant's target where it is one of its movable objects (a pick's);
-    None for a fixture (a door, a button plate), whose body origin is no grasp point."""
-    name = getattr(variant, "target", None)
-    if not isinstance(name, str) or name not in {o.name for o in variant.objects}:
-        return None
-    body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
-    return None if body < 0 else int(body)
-
-
-def hand_offset(model: mujoco.MjModel, data: mujoco.MjData, body: int) -> tuple[float, float]:
-    """(horizontal, vertical) offset [m] of the EE site from a body's position."""
-    d = data.site_xpos[model.site(robot.EE_SITE).id] - data.xpos[body]
-    return float(np.linalg.norm(d[:2])), float(d[2])
-
-
-def target_ahead(model: mujoco.MjModel, data: mujoco.MjData, body: int) -> tuple[float, float]:
-    """(forward, lateral) [m] of a body's position from the EE site, in the trunk's yaw frame."""
-    d = data.xpos[body] - data.site_xpos[model.site(robot.EE_SITE).id]
-    yaw = float(yaw_of_mat(data.xmat[model.body(robot.TRUNK_BODY).id].reshape(3, 3)))
-    c, s = math.cos(yaw), math.sin(yaw)
-    return float(c * d[0] + s * d[1]), float(-s * d[0] + c * d[1])
-
-
-def other_bodies(model: mujoco.MjModel, variant: SceneVariant) -> list[int]:
-    """Body ids of the variant's movable objects other than its target."""
-    ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, o.name) for o in variant.objects]
-    return [int(b) for o, b in zip(variant.objects, ids, strict=True)
-            if b >= 0 and o.name != variant.target]  # fmt: skip
-
-
-class CloseRecorder:
-    """Where the hand was when the gripper was first commanded closed (>= `CLOSED` after an open
-    command), for a pick's target: fed every command a policy or an expert sends, so a learned
-    skill's grasps and the demonstrator's compare.
-
-    Attributes:
-      offset: (horizontal, vertical) [m] of the EE site from the target then (None: not yet, or
-        the variant's target is no movable object).
-      other: the EE site's horizontal distance [m] to the nearest other movable object then
-        (None: no such object).
-      ahead: (forward, lateral) [m] of the target from the EE site then (`target_ahead`).
-    """
-
-    def __init__(self, model: mujoco.MjModel, variant: SceneVariant):
-        self.target = target_body(model, variant)
-        self.others = other_bodies(model, variant) if self.target is not None else []
-        self.offset: tuple[float, float] | None = None
-        self.other: float | None = None
-        self.ahead: tuple[float, float] | None = None
-        self._was_open = True
-
-    def update(self, gripper: float, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        """Feed one command's gripper value, with the state it is sent from."""
-        closing = float(gripper) >= CLOSED
-        if closing and self._was_open and self.offset is None and self.target is not None:
-            self.offset = hand_offset(model, data, self.target)
-            self.ahead = target_ahead(model, data, self.target)
-            if self.others:
-                self.other = min(hand_offset(model, data, b)[0] for b in self.others)
-        self._was_open = not closing
 
 
 def run_closed_loop(
@@ -319,7 +270,7 @@ def run_closed_loop(
             reason = END_SIGNAL
             break
         actions.append(action)
-        closes.update(action[-1], model, data)
+        closes.update(action[-1], model, data, t)
         ctrl_cmd = action_to_command(action, limits)
         for _ in range(cfg.hold_steps):
             data.ctrl[:] = controller(data, ctrl_cmd)
@@ -352,6 +303,8 @@ def run_closed_loop(
         close_offset_m=closes.offset,
         close_other_m=closes.other,
         close_ahead_m=closes.ahead,
+        close_nearest_before=closes.nearest_before,
+        close_nearest_after=closes.nearest_after,
     )
 
 

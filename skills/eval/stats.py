@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from skills.eval.closes import CLOSE_TIMINGS
 from skills.eval.rollout import END_REASONS, SOLVED_AT_START, ClosedLoopEpisode
 
 # The end signal is on time when it stops a successful episode within this long of the
@@ -67,7 +68,8 @@ def close_offsets(episodes: Sequence[ClosedLoopEpisode]) -> dict[str, Any] | Non
     """Where the hand was when the policy first closed the gripper, relative to the target:
     the median horizontal and vertical offsets [m] over the episodes that closed, of successes
     and of failures apart (with the median |forward| and |lateral| parts of the horizontal one
-    where recorded), and how many closes were nearer a distractor than the target (None: no
+    where recorded, and how many closes were on time, late, early or missed, `close_timing`),
+    and how many closes were nearer a distractor than the target (None: no
     episode recorded one)."""
     closed = [e for e in episodes if e.close_offset_m is not None]
     if not closed:
@@ -79,6 +81,9 @@ def close_offsets(episodes: Sequence[ClosedLoopEpisode]) -> dict[str, Any] | Non
         xy, z = np.array([e.close_offset_m for e in eps]).T
         out = {"n": len(eps), "xy": round(float(np.median(xy)), 4),
                "z": round(float(np.median(z)), 4)}  # fmt: skip
+        timings = [e.close_timing for e in eps if e.close_timing is not None]
+        if timings:
+            out["timing"] = {k: timings.count(k) for k in CLOSE_TIMINGS if k in timings}
         ahead = np.array([e.close_ahead_m for e in eps if e.close_ahead_m is not None])
         if len(ahead):
             out["forward_abs"] = round(float(np.median(np.abs(ahead[:, 0]))), 4)
@@ -127,6 +132,9 @@ def markdown_table(summaries: dict[str, dict[str, Any]], title: str) -> str:
             parts = [f"{label} {o[k]['xy']:.3f} / {o[k]['z']:+.3f} (n {o[k]['n']})"
                      for k, label in (("success", "successes"), ("failure", "failures"))
                      if o[k]]  # fmt: skip
+            timing = (o["failure"] or {}).get("timing")
+            if timing:  # `close_timing` of the failed closes
+                parts.append("failed closes " + ", ".join(f"{n} {k}" for k, n in timing.items()))
             lines.append(f"- {split}: {o['closed']} closed ({o['nearer_a_distractor']} nearer a "
                          "distractor than the target); " + "; ".join(parts))  # fmt: skip
     return "\n".join(lines) + "\n"

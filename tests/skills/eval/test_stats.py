@@ -115,11 +115,24 @@ def test_close_offsets_are_medians_of_successes_and_failures_apart():
     assert summarize([ep(True, None)])["close_offset_m"] is None
 
 
+def test_failed_closes_are_counted_by_their_timing():
+    def ep(before, after):
+        return dataclasses.replace(
+            _ep(False, TIMEOUT), close_offset_m=(0.05, 0.0), close_nearest_before=before,
+            close_nearest_after=after,
+        )  # fmt: skip
+
+    eps = [ep((0.01, 0.4), (0.05, 0.0)), ep((0.01, 0.2), (0.06, 0.0)), ep((0.1, 0.1), (0.08, 0.2))]
+    o = summarize(eps)["close_offset_m"]["failure"]
+    assert o["timing"] == {"late": 2, "missed": 1}
+    assert "failed closes 2 late, 1 missed" in markdown_table({"id": summarize(eps)}, "t")
+
+
 def test_the_hand_offset_is_read_from_the_target_body_of_a_pick_scene():
     import mujoco
 
     from envs.scenes import make_scene
-    from skills.eval.rollout import hand_offset, other_bodies, target_ahead, target_body
+    from skills.eval.closes import hand_offset, other_bodies, target_ahead, target_body
 
     scene = make_scene("ground_grasp")
     variant = scene.sample(0, "id")

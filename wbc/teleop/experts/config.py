@@ -126,6 +126,11 @@ class ExpertConfig:
         last world target, re-expressed in the command frame each step, as a person keeps a hand
         still on an object while the robot under it moves. False keeps the last command, fixed
         in the trunk's frame, so the hand goes wherever the trunk drifts.
+      pause_before_close: [s] a pick's hand stays still on the object, jaws open, this long
+        before they close, as a teleoperator settles over an object before pinching. Without it
+        the close follows a moving hand (the last approach sweeps ~10 cm in its last second), so
+        a policy that imitates it must time the close within a fraction of a second; after a
+        pause the close follows a still hand. 0: none (the demonstrations before 2026-12-25).
     """
 
     noise: OperatorNoise = dataclasses.field(default_factory=OperatorNoise)
@@ -142,6 +147,11 @@ class ExpertConfig:
     servo_contact_leak: float = 0.0
     pushed_tol: float | None = None
     hold_world: bool = False
+    pause_before_close: float = 0.0
+
+    def __post_init__(self):
+        if not self.pause_before_close >= 0.0:
+            raise ValueError(f"pause_before_close must be >= 0 s, got {self.pause_before_close}")
 
 
 def expert_config_for(controller: object) -> ExpertConfig:

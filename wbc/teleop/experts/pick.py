@@ -96,11 +96,14 @@ class PickExpert(ScriptedExpert):
 
         self.watched, pushed = name, self.cfg.pushed_tol
         walk = [Phase("walk", None, gripper=0.0, tol=None, timeout=4.0, base_tol=0.06)]
+        p = self.cfg.pause_before_close
+        pause = [Phase("pause", None, gripper=0.0, tol=None, timeout=p, min_time=p)] if p else []
         return [
             *(walk if self._standoff is not None else []),
             Phase("above", pre, gripper=0.0, tol=0.02, timeout=4.0, pushed_tol=pushed),
             Phase("down", grasp, tol=0.012, timeout=3.0, min_time=0.3, ee_speed=self.final_speed,
                   pushed_tol=pushed),
+            *pause,
             Phase("close", None, gripper=1.0, tol=None, timeout=0.6, min_time=0.6),
             Phase("lift", lift, tol=0.03, timeout=3.0, check=lambda m, d: held(m, d, name)),
         ]  # fmt: skip
