@@ -29,6 +29,11 @@ def test_counts_successes_and_sums_the_expert_event_log(tmp_path):
     assert set(xy) == {"success", "failure"}
     closes = [v for v in xy.values() if v is not None]
     assert closes and all(v < 0.05 for v in closes), xy
+    # ... and closes with the hand at the object: on time (or late, having been there).
+    timing = row["close_timing"]
+    assert sum(sum(t.values()) for t in timing.values()) >= 1
+    assert set(timing["success"]) | set(timing["failure"]) <= {"on_time", "late"}, timing
+    assert row["pause_before_close"] == 0.0
 
 
 def test_first_seed_moves_the_episodes(tmp_path):

@@ -82,6 +82,21 @@ def test_floor_pick_walks_to_its_standoff_only_when_the_base_moves(task):
     assert yaw == 0.3
 
 
+@pytest.mark.parametrize("task", ["tabletop_grasp", "ground_grasp", "trash_pickup"])
+def test_a_pause_before_the_close_holds_the_hand_open_and_still(task):
+    scene = make_scene(task)
+    variant = scene.sample(0, "id")
+    plain = [p.name for p in make_expert(scene, variant, ExpertConfig(), seed=0).phases]
+    assert "pause" not in plain  # off by default: the demonstrations as collected so far
+    expert = make_expert(scene, variant, ExpertConfig(pause_before_close=0.5), seed=0)
+    names = [p.name for p in expert.phases]
+    assert names == [*plain[: plain.index("close")], "pause", *plain[plain.index("close") :]]
+    pause = expert.phases[names.index("pause")]
+    assert pause.target is None and pause.gripper == 0.0 and pause.min_time == 0.5
+    with pytest.raises(ValueError, match="pause_before_close"):
+        ExpertConfig(pause_before_close=-0.1)
+
+
 def _turn_trunk(model, data, yaw: float) -> None:
     """Rotate the robot's free joint about z by `yaw` (the trunk drifting under a still hand)."""
     q = robot.RobotIndex.from_model(model).root_qpos

@@ -130,7 +130,9 @@ class ExpertConfig:
         before they close, as a teleoperator settles over an object before pinching. Without it
         the close follows a moving hand (the last approach sweeps ~10 cm in its last second), so
         a policy that imitates it must time the close within a fraction of a second; after a
-        pause the close follows a still hand. 0: none (the demonstrations before 2026-12-25).
+        pause the close follows a still hand. 0 (the default): none, because the shipped WBC
+        does not hold the hand still on a floor object; it runs past and pushes it
+        (docs/notes/skills-cpu.md, "Late, early or missed").
     """
 
     noise: OperatorNoise = dataclasses.field(default_factory=OperatorNoise)
