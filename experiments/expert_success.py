@@ -127,7 +127,9 @@ def success_rates(
         r = run_episode(scene, variant, model, data, controller, watch, None, RolloutConfig())
         if closes.offset is not None:
             offsets[bool(r.success)].append(closes.offset)
-            timings[bool(r.success)][close_timing(closes.nearest_before, closes.nearest_after)] += 1
+            timings[bool(r.success)][
+                close_timing(closes.offset, closes.nearest_before, closes.nearest_after)
+            ] += 1
         ok += int(r.success)
         retries += r.retries
         diverged += int(r.diverged)

@@ -81,8 +81,8 @@ class CloseRecorder:
       ahead: (forward, lateral) [m] of the target from the EE site then (`target_ahead`).
       nearest_before: (distance [m], seconds before the close) of the hand's nearest approach
         (3-D) while open; None until the first close.
-      nearest_after: (distance [m], seconds after the close) of the nearest approach within
-        `AFTER_CLOSE_S` after it.
+      nearest_after: (distance [m], seconds after the close) of the nearest approach in the
+        `AFTER_CLOSE_S` after it (the close's own command excluded; None: none fed yet).
     """
 
     def __init__(self, model: mujoco.MjModel, variant: SceneVariant):
@@ -117,28 +117,30 @@ class CloseRecorder:
                     self.other = min(hand_offset(model, data, b)[0] for b in self.others)
                 if math.isfinite(self._open_best[0]):
                     self.nearest_before = (self._open_best[0], t - self._open_best[1])
-                self.nearest_after = (dist, 0.0)
-        elif t - self._t_close <= AFTER_CLOSE_S and dist < self.nearest_after[0]:
+        elif t - self._t_close <= AFTER_CLOSE_S and (
+            self.nearest_after is None or dist < self.nearest_after[0]
+        ):
             self.nearest_after = (dist, t - self._t_close)
         self._was_open = not closing
 
 
 def close_timing(
+    offset: tuple[float, float] | None,
     nearest_before: tuple[float, float] | None,
     nearest_after: tuple[float, float] | None,
     reach: float = REACH_M,
 ) -> str | None:
     """How a close relates to the hand's approach: "on_time" (the hand within `reach` as the
-    close began), "late" (it had been within reach before, with the jaws open, and moved on),
-    "early" (it came within reach only in the second after the close), "missed" (never within
-    reach around the close); None where no close was recorded."""
-    if nearest_after is None:
+    close began: `offset`, the recorder's (horizontal, vertical) then), "late" (it had been
+    within reach before, with the jaws open, and moved on), "early" (it came within reach only in
+    the second after the close), "missed" (never within reach around the close); None where no
+    close was recorded."""
+    if offset is None:
         return None
-    at_close = nearest_after[1] == 0.0 and nearest_after[0] < reach
-    if at_close:
+    if math.hypot(*offset) < reach:
         return "on_time"
     if nearest_before is not None and nearest_before[0] < reach:
         return "late"
-    if nearest_after[0] < reach:
+    if nearest_after is not None and nearest_after[0] < reach:
         return "early"
     return "missed"

@@ -143,8 +143,14 @@ class ClosedLoopEpisode:
 
     @property
     def close_timing(self) -> str | None:
-        """ "on_time", "late", "early" or "missed" (`close_timing`); None without a close."""
-        return close_timing(self.close_nearest_before, self.close_nearest_after)
+        """How the first close met the hand's approach: "on_time", "late", "early" or "missed"
+        (`close_timing`); None without a close, or where the approach was not recorded
+        (evaluations from before it was)."""
+        if self.close_nearest_before is None and self.close_nearest_after is None:
+            return None
+        return close_timing(
+            self.close_offset_m, self.close_nearest_before, self.close_nearest_after
+        )
 
     @property
     def false_early_stop(self) -> bool:

@@ -9,13 +9,15 @@ from skills.eval.closes import AFTER_CLOSE_S, REACH_M, CloseRecorder, close_timi
 
 
 def test_close_timing_reads_the_approach_around_the_close():
-    assert close_timing(None, None) is None
-    assert close_timing((0.01, 0.3), (0.01, 0.0)) == "on_time"  # within reach as it closed
-    assert close_timing((0.01, 0.3), (0.06, 0.0)) == "late"  # was there, open, moved on
-    assert close_timing((0.08, 0.1), (0.01, 0.4)) == "early"  # got there after the close
-    assert close_timing((0.08, 0.1), (0.05, 0.4)) == "missed"
-    assert close_timing(None, (0.05, 0.0)) == "missed"  # closed at its first command
-    assert close_timing((REACH_M, 0.2), (REACH_M, 0.0)) == "missed"  # the bound is exclusive
+    assert close_timing(None, None, None) is None  # never closed
+    assert close_timing((0.01, 0.005), (0.01, 0.3), (0.0, 0.2)) == "on_time"  # within reach
+    assert close_timing((0.05, 0.03), (0.01, 0.3), (0.06, 0.1)) == "late"  # was there, moved on
+    assert close_timing((0.07, 0.0), (0.08, 0.1), (0.01, 0.4)) == "early"  # got there after
+    assert close_timing((0.05, 0.0), (0.08, 0.1), (0.05, 0.4)) == "missed"
+    assert close_timing((0.05, 0.0), None, None) == "missed"  # closed at its first command
+    # 3-D: 2 cm to the side and 2 cm high is out of reach
+    assert close_timing((0.02, 0.02), None, None) == "missed"
+    assert close_timing((REACH_M, 0.0), (REACH_M, 0.2), (REACH_M, 0.1)) == "missed"  # exclusive
 
 
 @pytest.fixture(scope="module")
@@ -50,8 +52,8 @@ def test_the_recorder_keeps_the_nearest_approach_before_and_after_the_close(pick
     assert rec.nearest_before == pytest.approx((0.01, 0.1), abs=1e-6)
     # ... then 4 cm at 0.2 s after; the touch past AFTER_CLOSE_S is not counted
     assert rec.nearest_after == pytest.approx((0.04, 0.2), abs=1e-6)
-    assert rec.offset[0] == pytest.approx(0.06, abs=1e-6)
-    assert close_timing(rec.nearest_before, rec.nearest_after) == "late"
+    assert rec.offset == pytest.approx((0.06, 0.0), abs=1e-6)
+    assert close_timing(rec.offset, rec.nearest_before, rec.nearest_after) == "late"
     # A second close after an open does not move the first one's record.
     for t, grip in [(2.0, 0.0), (2.1, 1.0)]:
         _place(model, data, variant, (0.0, 0.0, 0.0))
@@ -67,4 +69,14 @@ def test_an_early_close_is_one_the_hand_reaches_after_it(pick):
         rec.update(grip, model, data, t)
     assert rec.nearest_before == pytest.approx((0.12, 0.1), abs=1e-6)
     assert rec.nearest_after == pytest.approx((0.015, 0.4), abs=1e-6)
-    assert close_timing(rec.nearest_before, rec.nearest_after) == "early"
+    assert close_timing(rec.offset, rec.nearest_before, rec.nearest_after) == "early"
+
+
+def test_a_close_within_reach_is_on_time_though_the_hand_comes_nearer_after(pick):
+    model, data, variant = pick
+    rec = CloseRecorder(model, variant)
+    for t, dist, grip in [(0.0, 0.05, 0.0), (0.1, 0.02, 1.0), (0.3, 0.005, 1.0)]:
+        _place(model, data, variant, (dist, 0.0, 0.0))
+        rec.update(grip, model, data, t)
+    assert rec.nearest_after == pytest.approx((0.005, 0.2), abs=1e-6)
+    assert close_timing(rec.offset, rec.nearest_before, rec.nearest_after) == "on_time"

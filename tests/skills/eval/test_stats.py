@@ -116,16 +116,19 @@ def test_close_offsets_are_medians_of_successes_and_failures_apart():
 
 
 def test_failed_closes_are_counted_by_their_timing():
-    def ep(before, after):
+    def ep(before, after, offset=(0.05, 0.0)):
         return dataclasses.replace(
-            _ep(False, TIMEOUT), close_offset_m=(0.05, 0.0), close_nearest_before=before,
+            _ep(False, TIMEOUT), close_offset_m=offset, close_nearest_before=before,
             close_nearest_after=after,
         )  # fmt: skip
 
-    eps = [ep((0.01, 0.4), (0.05, 0.0)), ep((0.01, 0.2), (0.06, 0.0)), ep((0.1, 0.1), (0.08, 0.2))]
+    eps = [ep((0.01, 0.4), (0.05, 0.1)), ep((0.01, 0.2), None), ep((0.1, 0.1), (0.08, 0.2)),
+           ep((0.03, 0.1), None, offset=(0.01, 0.0)), ep(None, None)]  # fmt: skip
     o = summarize(eps)["close_offset_m"]["failure"]
-    assert o["timing"] == {"late": 2, "missed": 1}
-    assert "failed closes 2 late, 1 missed" in markdown_table({"id": summarize(eps)}, "t")
+    assert o["timing"] == {"on_time": 1, "late": 2, "missed": 1}
+    assert "failed closes 1 on_time, 2 late, 1 missed" in markdown_table(
+        {"id": summarize(eps)}, "t"
+    )
 
 
 def test_the_hand_offset_is_read_from_the_target_body_of_a_pick_scene():
