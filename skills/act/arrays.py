@@ -13,11 +13,12 @@ from typing import Any
 import numpy as np
 from flax import struct
 
-from skills.act.config import ACTSpec
+from skills.act.config import ACTConfig, ACTSpec
 from skills.act.loss import ACTBatch
-from skills.act.model import PolicyInputs
+from skills.act.model import PolicyInputs, token_grid
 from skills.data.episodes import EpisodeData
 from skills.data.normalize import NormStats
+from skills.data.pointing import pixel_tokens, target_pixels
 from skills.data.proprio import episode_state, proprio_kind, state_dim, with_hand
 
 
@@ -37,6 +38,8 @@ class TrainArrays:
         labels are all 0) but its actions are not imitated.
       target: (N, 3) normalised task-target position of each frame for the localisation head
         (`ACTConfig.target_weight`), or None.
+      point: (N, n_cam) int32 image token showing the target in each camera, -1 where none
+        does (`skills.data.pointing`; `ACTConfig.point_weight`), or None.
     """
 
     features: Any
@@ -47,6 +50,7 @@ class TrainArrays:
     text_emb: Any = None
     imitate: Any = None
     target: Any = None
+    point: Any = None
 
 
 def gather_batch(arrays: TrainArrays, frames, idx, is_pad) -> ACTBatch:
@@ -57,9 +61,10 @@ def gather_batch(arrays: TrainArrays, frames, idx, is_pad) -> ACTBatch:
     )
     imitate = None if arrays.imitate is None else arrays.imitate[frames]
     target = None if arrays.target is None else arrays.target[frames]
+    point = None if arrays.point is None else arrays.point[frames]
     return ACTBatch(
         inputs=inputs, actions=arrays.action[idx], is_pad=is_pad, end=arrays.end[idx],
-        imitate=imitate, target=target,
+        imitate=imitate, target=target, point=point,
     )  # fmt: skip
 
 
@@ -137,11 +142,13 @@ def make_train_arrays(
     *,
     proprio: str,
     target: np.ndarray | None = None,
+    point: np.ndarray | None = None,
 ) -> TrainArrays:
     """Host arrays of the dataset (features may be a memmap; they are not copied here); the
     state is `proprio`'s vector of each frame's qpos (the spec's `proprio`); `target` (N, 3)
     the localisation head's positions [m] (`skills.data.privileged.target_offsets`), stored
-    standardised (training only: the deployed policy never reads them)."""
+    standardised (training only: the deployed policy never reads them); `point` (N, n_cam) the
+    pointing head's token labels (`skills.data.pointing.pixel_tokens`)."""
     lengths = [e.length for e in episodes]
     if features.shape[0] != sum(lengths):
         raise ValueError(f"features have {features.shape[0]} frames, episodes {sum(lengths)}")
@@ -159,7 +166,27 @@ def make_train_arrays(
             np.array([float(bool(e.success)) for e in episodes], np.float32), lengths
         ),
         target=None if target is None else _standardised(np.asarray(target, np.float32)),
+        point=None if point is None else _point_labels(point, sum(lengths)),
     )
+
+
+def pointing_labels(
+    episodes: Sequence[EpisodeData], cfg: ACTConfig, spec: ACTSpec
+) -> np.ndarray | None:
+    """(N, n_cam) the pointing head's labels on the policy's token grid (after its pooling),
+    all episodes' frames concatenated; None without the head (`ACTConfig.point_weight` 0)."""
+    if cfg.point_weight <= 0:
+        return None
+    return pixel_tokens(target_pixels(episodes, cfg.cameras), token_grid(cfg, spec))
+
+
+def _point_labels(point, n: int) -> np.ndarray:
+    x = np.asarray(point)
+    if x.ndim != 2 or x.shape[0] != n or not np.issubdtype(x.dtype, np.integer):
+        raise ValueError(
+            f"pointing labels must be (N={n}, n_cam) integers, got {x.shape} {x.dtype}"
+        )
+    return x.astype(np.int32)
 
 
 def _standardised(x: np.ndarray) -> np.ndarray:

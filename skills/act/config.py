@@ -44,6 +44,10 @@ class ACTConfig:
         the encoder's state token predicts the task target's position in the trunk's yaw frame
         (`skills.data.privileged`), taught from the simulator's state, so the encoder learns to
         localise the object; the deployed policy never reads the head nor the position.
+      point_weight: weight of a second training-only loss (0: off): a per-token head on the
+        encoder's image tokens says which token of each camera shows the task target
+        (cross-entropy over the camera's tokens; labels from the simulator,
+        `skills.data.pointing`), so the tokens themselves learn where the named object is.
       cameras: camera names, in token order (head+wrist, head or wrist for the ablation).
       camera_embedding: add a learned per-camera embedding to the image tokens' positions
         (LeRobot has none: its cameras share one 2-D sinusoidal embedding).
@@ -98,6 +102,7 @@ class ACTConfig:
     kl_weight: float = 10.0
     end_weight: float = 1.0
     target_weight: float = 0.0
+    point_weight: float = 0.0
     cameras: tuple[str, ...] = ("head", "wrist")
     camera_embedding: bool = True
     image_pos_embedding: Literal["sinusoidal", "learned"] = "sinusoidal"
@@ -147,7 +152,7 @@ class ACTConfig:
             0.0 <= self.map_dropout < 1.0, f"map_dropout must be in [0, 1), got {self.map_dropout}"
         )
         need(
-            min(self.kl_weight, self.end_weight, self.target_weight) >= 0,
+            min(self.kl_weight, self.end_weight, self.target_weight, self.point_weight) >= 0,
             "loss weights must be >= 0",
         )
         need(

@@ -1,7 +1,7 @@
 """The ACT objective: masked L1 on the action chunk, the CVAE's KL term, and the end-head BCE.
 
 `loss = l1 + kl_weight * kl + end_weight * bce` (+ `target_weight` times the localisation head's
-L1), with the L1 and BCE averaged over the chunk steps that lie inside the episode (LeRobot 0.6's
+L1, + `point_weight` times the pointing head's cross-entropy), with the L1 and BCE averaged over the chunk steps that lie inside the episode (LeRobot 0.6's
 masked mean). Validation (`act_eval_loss`) runs the
 policy as deployed: no dropout, no CVAE posterior (latent 0), so it measures what inference does.
 """
@@ -31,6 +31,8 @@ class ACTBatch:
         trains the end head only); None: all 1.
       target: (B, 3) normalised task-target position for the localisation head
         (`ACTConfig.target_weight`), or None.
+      point: (B, n_cam) int32 index of the image token showing the target in each camera, -1
+        where none does, for the pointing head (`ACTConfig.point_weight`), or None.
     """
 
     inputs: PolicyInputs
@@ -39,6 +41,22 @@ class ACTBatch:
     end: jax.Array
     imitate: jax.Array | None = None
     target: jax.Array | None = None
+    point: jax.Array | None = None
+
+
+def _point_terms(aux, batch: ACTBatch) -> tuple[jax.Array, jax.Array] | None:
+    """(cross-entropy, accuracy) of the pointing head over the labelled (frame, camera) pairs
+    (None when the model has no such head)."""
+    if aux.get("point") is None:
+        return None
+    if batch.point is None:
+        raise ValueError("ACTConfig.point_weight > 0 needs the batch's target tokens")
+    logits, label = aux["point"], batch.point  # (B, n_cam, T), (B, n_cam)
+    known = (label >= 0).astype(jnp.float32)
+    n = jnp.maximum(known.sum(), 1.0)
+    ce = optax.softmax_cross_entropy_with_integer_labels(logits, jnp.maximum(label, 0))
+    hit = (jnp.argmax(logits, axis=-1) == label).astype(jnp.float32)
+    return (ce * known).sum() / n, (hit * known).sum() / n
 
 
 def _target_l1(aux, batch: ACTBatch) -> jax.Array | None:
@@ -101,6 +119,10 @@ def act_loss(
     if target_l1 is not None:
         loss = loss + cfg.target_weight * target_l1
         metrics["train/target_l1"] = target_l1
+    point = _point_terms(aux, batch)
+    if point is not None:
+        loss = loss + cfg.point_weight * point[0]
+        metrics["train/point_ce"], metrics["train/point_acc"] = point
     metrics["train/loss"] = loss
     return loss, metrics
 
@@ -122,4 +144,7 @@ def act_eval_loss(params: Params, batch: ACTBatch, *, model: ACT, cfg: ACTConfig
     target_l1 = _target_l1(aux, batch)
     if target_l1 is not None:  # not in val/loss: it stays comparable with runs without the head
         metrics["val/target_l1"] = target_l1
+    point = _point_terms(aux, batch)
+    if point is not None:  # nor this: the deployed chunk never reads the pointing head
+        metrics["val/point_ce"], metrics["val/point_acc"] = point
     return metrics

@@ -119,7 +119,9 @@ class ACT(nn.Module):
           (ACTOutput, aux) with aux = {"mu", "log_sigma_x2": (B, latent) or None,
           "map": (B, n_cam, h / p, w / p, N) cross-attention map as the policy sees it (pooled by
           p = `cfg.feature_pool`, before map dropout), or None, "target": (B, 3) normalised
-          target position of the localisation head (`cfg.target_weight` > 0), or None}.
+          target position of the localisation head (`cfg.target_weight` > 0), or None, "point":
+          (B, n_cam, gh * gw) float32 logits of the pointing head (`cfg.point_weight` > 0), or
+          None}.
         """
         cfg, spec = self.cfg, self.spec
         dt = jnp.dtype(cfg.dtype)
@@ -222,6 +224,10 @@ class ACT(nn.Module):
         if cfg.target_weight > 0:  # training-only localisation head (ACTConfig.target_weight)
             t = nn.gelu(nn.Dense(d, dtype=dt, name="target_hidden")(tokens[:, 1]))
             target = nn.Dense(3, name="target_head")(t).astype(jnp.float32)
+        point = None
+        if cfg.point_weight > 0:  # training-only pointing head (ACTConfig.point_weight)
+            logits = nn.Dense(1, name="point_head")(tokens[:, 2:])[..., 0].astype(jnp.float32)
+            point = logits.reshape(b, n_cam, gh * gw)
 
         # ---- decoder ----------------------------------------------------------------------------
         query_pos = self.param("query_pos", nn.initializers.normal(1.0), (k, d)).astype(dt)[None]
@@ -231,7 +237,8 @@ class ACT(nn.Module):
         x = nn.LayerNorm(dtype=dt, name="decoder_norm")(x)
         out_actions = nn.Dense(spec.action_dim, name="action_head")(x).astype(jnp.float32)
         end_logits = nn.Dense(1, name="end_head")(x)[..., 0].astype(jnp.float32)
-        aux = {"mu": mu, "log_sigma_x2": log_sigma_x2, "map": attn_map, "target": target}
+        aux = {"mu": mu, "log_sigma_x2": log_sigma_x2, "map": attn_map, "target": target,
+               "point": point}  # fmt: skip
         return ACTOutput(actions=out_actions, end_logits=end_logits), aux
 
 

@@ -35,6 +35,7 @@ from skills.act.arrays import (
     episode_frames,
     gather_batch,
     make_train_arrays,
+    pointing_labels,
     split_episodes,
 )
 from skills.act.backbone import Backbone
@@ -278,8 +279,9 @@ def train_end_to_end(
         )
     log_failed(episodes, cfg.max_failed_share, log)
     target = target_offsets(episodes) if act_cfg.target_weight > 0 else None
+    point = pointing_labels(episodes, act_cfg, spec)
     arrays = make_train_arrays(
-        episodes, images, norm_stats, None, proprio=spec.proprio, target=target
+        episodes, images, norm_stats, None, proprio=spec.proprio, target=target, point=point
     )
     model = make_e2e_model(act_cfg, spec, encoder)
     params = {

@@ -17,7 +17,13 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from skills.act.arrays import data_spec, episode_texts, make_train_arrays, split_episodes
+from skills.act.arrays import (
+    data_spec,
+    episode_texts,
+    make_train_arrays,
+    pointing_labels,
+    split_episodes,
+)
 from skills.act.backbone import Backbone
 from skills.act.checkpoint import (
     CheckpointError,
@@ -103,9 +109,13 @@ def train_on_features(
         texts = episode_texts(episodes, act_cfg.n_texts)
         text_emb = np.stack([backbone.text_embeddings(t) for t in texts])  # (E, n_texts, D)
     target = target_offsets(episodes) if act_cfg.target_weight > 0 else None
+    point = pointing_labels(episodes, act_cfg, spec)
+    if point is not None:
+        log(f"pointing labels: {np.mean(point >= 0, axis=0).round(2)} of the frames per camera")
     arrays = make_train_arrays(
-        episodes, cache.features, norm_stats, text_emb, proprio=spec.proprio, target=target
-    )
+        episodes, cache.features, norm_stats, text_emb, proprio=spec.proprio, target=target,
+        point=point,
+    )  # fmt: skip
 
     model = make_act(act_cfg, spec)
     params = init_act(model, jax.random.key(cfg.seed))

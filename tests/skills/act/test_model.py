@@ -249,3 +249,51 @@ def test_the_localisation_head_trains_and_leaves_the_actions_alone(tiny):
         upd, state = opt.update(g, state, p)
         p = optax.apply_updates(p, upd)
     assert float(head_loss(p)) < 0.5 * first
+
+
+def test_the_pointing_head_learns_which_token_shows_the_target(tiny):
+    """`point_weight` adds a per-token head on the image tokens: its cross-entropy over each
+    camera's tokens joins the training loss (not val/loss), unlabelled (-1) pairs count for
+    nothing, a batch without labels is an error, and training it lowers the loss."""
+    import optax
+
+    cfg, _, _ = tiny
+    head_cfg = dataclasses.replace(cfg, point_weight=0.5, dropout=0.0, use_vae=False)
+    model = make_act(head_cfg, SPEC)
+    params = init_act(model, jax.random.key(0))
+    rng = np.random.default_rng(2)
+    batch = _batch(cfg, rng, b=3)
+    n_tok = SPEC.grid[0] * SPEC.grid[1]
+    # The token whose first feature is largest, per camera: learnable from the tokens alone.
+    feats = np.asarray(batch.inputs.features, np.float32).reshape(3, 2, n_tok, -1)
+    label = np.argmax(feats[..., 0], axis=-1).astype(np.int32)  # (B, n_cam)
+    label[0, 1] = -1  # the target out of the wrist camera's view in frame 0
+    batch = dataclasses.replace(batch, point=jnp.asarray(label))
+    key = jax.random.key(1)
+    _, aux = model.apply({"params": params}, batch.inputs, train=False)
+    assert aux["point"].shape == (3, 2, n_tok)
+    loss, m = act_loss(params, batch, key, model=model, cfg=head_cfg)
+    rest = m["train/l1"] + head_cfg.kl_weight * m["train/kl"] + m["train/end_bce"]
+    assert float(loss) == pytest.approx(float(rest + 0.5 * m["train/point_ce"]), rel=1e-5)
+    logits = np.asarray(aux["point"], np.float64)
+    logp = logits - np.log(np.exp(logits).sum(-1, keepdims=True))
+    known = [(i, j) for i in range(3) for j in range(2) if label[i, j] >= 0]
+    ce = -np.mean([logp[i, j, label[i, j]] for i, j in known])  # 5 labelled pairs, not 6
+    v = act_eval_loss(params, batch, model=model, cfg=head_cfg)
+    assert float(v["val/point_ce"]) == pytest.approx(ce, rel=1e-4)
+    assert float(v["val/loss"]) == pytest.approx(float(v["val/l1"] + v["val/end_bce"]), rel=1e-5)
+    with pytest.raises(ValueError, match="needs the batch's target tokens"):
+        act_loss(params, dataclasses.replace(batch, point=None), key, model=model, cfg=head_cfg)
+
+    opt = optax.adam(1e-2)
+    state = opt.init(params)
+
+    def point_ce(p):
+        return act_eval_loss(p, batch, model=model, cfg=head_cfg)["val/point_ce"]
+
+    p = params
+    for _ in range(60):
+        upd, state = opt.update(jax.grad(point_ce)(p), state, p)
+        p = optax.apply_updates(p, upd)
+    assert float(point_ce(p)) < 0.5 * ce
+    assert float(act_eval_loss(p, batch, model=model, cfg=head_cfg)["val/point_acc"]) == 1.0
