@@ -24,7 +24,7 @@ import numpy as np
 
 from envs import robot
 from skills.data.episodes import EpisodeData
-from skills.data.privileged import target_position
+from skills.data.privileged import episode_scene, target_position
 
 CLOSED = 0.5  # a recorded gripper command at or above this closes the jaws
 CAMERAS = {"head": robot.HEAD_CAMERA, "wrist": robot.WRIST_CAMERA}  # data name -> MJCF camera
@@ -51,7 +51,6 @@ def target_pixels(
     Raises:
       ValueError: an unknown camera, an episode without task or seed, or of another qpos width.
     """
-    from envs.scenes import make_scene
     from wbc.teleop.rollout import robot_state_index
 
     unknown = [c for c in cameras if c not in CAMERAS]
@@ -59,17 +58,12 @@ def target_pixels(
         raise ValueError(f"pointing labels: unknown camera(s) {unknown}; known {sorted(CAMERAS)}")
     out, scenes = [], {}
     for i, ep in enumerate(episodes):
-        if not ep.task or ep.seed < 0:
-            raise ValueError(
-                f"pointing labels: episode {i} has no task/seed (task {ep.task!r}, seed "
-                f"{ep.seed}); the scene cannot be rebuilt"
-            )
+        scene = episode_scene(ep, i, "pointing labels", scenes)
         if ep.qpos.shape[1] < robot.RECORDED_QPOS:
             raise ValueError(
                 f"pointing labels: episode {i} has qpos width {ep.qpos.shape[1]}, expected at "
                 f"least our robot's {robot.RECORDED_QPOS}"
             )
-        scene = scenes.setdefault(ep.task, make_scene(ep.task))
         variant = scene.sample(int(ep.seed), ep.split)
         model, data = scene.build(variant)
         point = target_position(model, data, variant)

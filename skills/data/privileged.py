@@ -47,6 +47,25 @@ def spawn_position(scene, seed: int, split: str) -> np.ndarray:
     return target_position(model, data, variant)
 
 
+def episode_scene(ep: EpisodeData, index: int, purpose: str, scenes: dict):
+    """The scene an episode was recorded in (made once per task into `scenes`), to rebuild its
+    variant from the episode's seed.
+
+    Raises:
+      ValueError: the episode has no task or seed (named by `purpose` and `index`).
+    """
+    from envs.scenes import make_scene
+
+    if not ep.task or ep.seed < 0:
+        raise ValueError(
+            f"{purpose}: episode {index} has no task/seed (task {ep.task!r}, seed {ep.seed}); "
+            "the scene cannot be rebuilt"
+        )
+    if ep.task not in scenes:
+        scenes[ep.task] = make_scene(ep.task)
+    return scenes[ep.task]
+
+
 def with_target(episodes: Sequence[EpisodeData]) -> list[EpisodeData]:
     """The episodes with their target's spawn position appended to every frame's qpos.
 
@@ -54,21 +73,14 @@ def with_target(episodes: Sequence[EpisodeData]) -> list[EpisodeData]:
       ValueError: an episode without a task or seed, of another qpos width, or whose scene has
         no movable target.
     """
-    from envs.scenes import make_scene
-
     out, scenes = [], {}
     for i, ep in enumerate(episodes):
-        if not ep.task or ep.seed < 0:
-            raise ValueError(
-                f"privileged target: episode {i} has no task/seed (task {ep.task!r}, seed "
-                f"{ep.seed}); the scene cannot be rebuilt"
-            )
+        scene = episode_scene(ep, i, "privileged target", scenes)
         if ep.qpos.shape[1] != robot.RECORDED_QPOS:
             raise ValueError(
                 f"privileged target: episode {i} has qpos width {ep.qpos.shape[1]}, expected "
                 f"our robot's {robot.RECORDED_QPOS}"
             )
-        scene = scenes.setdefault(ep.task, make_scene(ep.task))
         pos = spawn_position(scene, ep.seed, ep.split)
         qpos = np.concatenate([ep.qpos, np.broadcast_to(pos, (ep.length, TARGET_SIZE))], axis=1)
         out.append(dataclasses.replace(ep, qpos=qpos.astype(np.float32)))
