@@ -18,6 +18,9 @@ from flax import struct
 
 # Layout of `Command.to_array()`: twist(3) + ee_pos(3) + ee_quat(4, wxyz) + gripper(1).
 COMMAND_SIZE = 11
+# A gripper command at or above this closes the jaws (0 open, 1 shut; learned skills emit values
+# in between).
+GRIPPER_CLOSED = 0.5
 
 
 @struct.dataclass

@@ -1,9 +1,9 @@
 """The ACT objective: masked L1 on the action chunk, the CVAE's KL term, and the end-head BCE.
 
 `loss = l1 + kl_weight * kl + end_weight * bce` (+ `target_weight` times the localisation head's
-L1, + `point_weight` times the pointing head's cross-entropy), with the L1 and BCE averaged over the chunk steps that lie inside the episode (LeRobot 0.6's
-masked mean). Validation (`act_eval_loss`) runs the
-policy as deployed: no dropout, no CVAE posterior (latent 0), so it measures what inference does.
+L1, + `point_weight` times the pointing head's cross-entropy), with the L1 and BCE averaged over
+the chunk steps that lie inside the episode (LeRobot 0.6's masked mean). Validation
+(`act_eval_loss`) runs the policy as deployed: no dropout, no CVAE posterior (latent 0), so it measures what inference does.
 """
 
 from __future__ import annotations

@@ -23,11 +23,12 @@ import mujoco
 import numpy as np
 
 from envs import robot
+from envs.render import CameraConfig
 from skills.data.episodes import EpisodeData
 from skills.data.privileged import episode_scene, target_position
+from wbc.command import GRIPPER_CLOSED
 
-CLOSED = 0.5  # a recorded gripper command at or above this closes the jaws
-CAMERAS = {"head": robot.HEAD_CAMERA, "wrist": robot.WRIST_CAMERA}  # data name -> MJCF camera
+CAMERAS = dict(CameraConfig().cameras)  # data name -> MJCF camera, as the demos were rendered
 
 
 def project(model: mujoco.MjModel, data: mujoco.MjData, camera: int, point) -> np.ndarray:
@@ -69,7 +70,7 @@ def target_pixels(
         point = target_position(model, data, variant)
         qi, _ = robot_state_index(model)
         cams = [model.camera(CAMERAS[c]).id for c in cameras]
-        closed = np.flatnonzero(np.asarray(ep.action)[:, -1] >= CLOSED)
+        closed = np.flatnonzero(np.asarray(ep.action)[:, -1] >= GRIPPER_CLOSED)
         first_close = int(closed[0]) if len(closed) else ep.length
         px = np.full((ep.length, len(cams), 2), np.nan, np.float32)
         for t in range(first_close):

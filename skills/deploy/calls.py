@@ -29,6 +29,7 @@ from skills.interface import (
     SkillSpec,
     Status,
 )
+from wbc.command import GRIPPER_CLOSED
 
 MANIFEST = "manifest.json"
 # How far [m] each finger must stop short of its commanded opening for the hand to hold something:
@@ -177,7 +178,7 @@ class ArtifactSkill:
             return
         if last is not None:
             away = float(np.linalg.norm(np.asarray(last.ee_pos) - np.asarray(ready.ee_pos)))
-            if away <= READY_TOL and float(last.gripper) < 0.5:
+            if away <= READY_TOL and float(last.gripper) < GRIPPER_CLOSED:
                 return
         command = dataclasses.replace(
             ready, base_twist=np.zeros(3, np.float32), gripper=np.float32(0.0)
@@ -203,7 +204,7 @@ class ArtifactSkill:
         stopped them."""
         from wbc.controller import gripper_target  # the WBC's own command -> finger target map
 
-        if command is None or float(command.gripper) < 0.5:
+        if command is None or float(command.gripper) < GRIPPER_CLOSED:
             return "with the gripper not commanded closed"
         target = gripper_target(command)
         opening = float(state.gripper_pos)

@@ -13,8 +13,7 @@ import numpy as np
 from envs import robot
 from envs.math import yaw_of_mat
 from envs.scenes.base import SceneVariant
-
-CLOSED = 0.5  # a gripper command at or above this is "close" (the WBC's gripper is 0 open, 1 shut)
+from wbc.command import GRIPPER_CLOSED
 
 
 def target_body(model: mujoco.MjModel, variant: SceneVariant) -> int | None:
@@ -35,8 +34,7 @@ def hand_offset(model: mujoco.MjModel, data: mujoco.MjData, body: int) -> tuple[
 
 def hand_distance(model: mujoco.MjModel, data: mujoco.MjData, body: int) -> float:
     """3-D distance [m] of the EE site from a body's position."""
-    d = data.site_xpos[model.site(robot.EE_SITE).id] - data.xpos[body]
-    return float(np.linalg.norm(d))
+    return math.hypot(*hand_offset(model, data, body))
 
 
 def target_ahead(model: mujoco.MjModel, data: mujoco.MjData, body: int) -> tuple[float, float]:
@@ -64,7 +62,7 @@ CLOSE_TIMINGS = ("on_time", "late", "early", "missed")  # `close_timing`'s answe
 
 
 class CloseRecorder:
-    """Where the hand was when the gripper was first commanded closed (>= `CLOSED` after an open
+    """Where the hand was when the gripper was first commanded closed (>= `GRIPPER_CLOSED` after an open
     command), for a pick's target: fed every command a policy or an expert sends, so a learned
     skill's grasps and the demonstrator's compare.
 
@@ -101,7 +99,7 @@ class CloseRecorder:
         self, gripper: float, model: mujoco.MjModel, data: mujoco.MjData, t: float = 0.0
     ) -> None:
         """Feed one command's gripper value, with the state it is sent from, at time `t` [s]."""
-        closing = float(gripper) >= CLOSED
+        closing = float(gripper) >= GRIPPER_CLOSED
         if self.target is None:
             self._was_open = not closing
             return

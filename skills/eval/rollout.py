@@ -112,7 +112,7 @@ class ClosedLoopEpisode:
       actions: (decisions, 11) commands sent.
       frames: camera -> (decisions, H, W, 3) uint8 when recorded, else empty.
       close_offset_m: (horizontal, vertical) offset [m] of the EE site from the target body's
-        position at the first decision that commanded the gripper closed (>= 0.5 after an open
+        position at the first decision that commanded the gripper closed (>= `GRIPPER_CLOSED` after an open
         one); None where the policy never closed it or the scene has no target body.
       close_other_m: at that decision, the EE site's horizontal distance [m] to the nearest
         other movable object (a distractor), None without one: a close nearer to it than to the

@@ -69,8 +69,8 @@ def close_offsets(episodes: Sequence[ClosedLoopEpisode]) -> dict[str, Any] | Non
     the median horizontal and vertical offsets [m] over the episodes that closed, of successes
     and of failures apart (with the median |forward| and |lateral| parts of the horizontal one
     where recorded, and how many closes were on time, late, early or missed, `close_timing`),
-    and how many closes were nearer a distractor than the target (None: no
-    episode recorded one)."""
+    and how many closes were nearer a distractor than the target (None: no episode recorded
+    one)."""
     closed = [e for e in episodes if e.close_offset_m is not None]
     if not closed:
         return None
